@@ -1,0 +1,66 @@
+"""The ``assembly-sim`` command line: the composition root.
+
+Each command is a ``_cmd_<name>(args)`` function with a ``_add_<name>(subparsers)`` that declares
+its arguments. ``model`` and ``envs`` are imported lazily inside the commands that need them, so
+the other commands start without torch. User errors (:class:`UserError`, bad arguments) print one
+line and exit with status 2; Ctrl-C exits with 130 and what was written so far is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from assembly_sim.errors import UserError
+
+
+def _add_generate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("generate", help="generate procedural furniture into a dataset folder")
+    p.add_argument("--category", default="chair", help="chair, table, storage or all")
+    p.add_argument("--count", type=int, default=10, help="assemblies per category")
+    p.add_argument("--seed", type=int, default=0, help="first seed; assembly k uses seed + k")
+    p.add_argument("--out", default=None, help="dataset folder to write (omit to only print a summary)")
+    p.add_argument("--max-parts", type=int, default=20, help="maximum part count")
+    p.add_argument("--preview", action="store_true", help="also write a PNG preview per assembly")
+    p.add_argument("--obj", action="store_true", help="also write the assembled shape as one OBJ")
+    p.set_defaults(func=_cmd_generate)
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from assembly_sim.datasets.generate_cmd import run_generate
+
+    return run_generate(args)
+
+
+COMMANDS = [_add_generate]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every command registered."""
+    parser = argparse.ArgumentParser(
+        prog="assembly-sim", description="Physics-validated manual-guided 3D part assembly."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in COMMANDS:
+        add(sub)
+    return parser
+
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``assembly-sim`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as err:
+        print(f"assembly-sim {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"assembly-sim {args.command}: interrupted; finished work is kept, rerun to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

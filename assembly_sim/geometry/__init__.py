@@ -1,0 +1,1 @@
+"""Mesh and point-cloud geometry shared by datasets, manuals and physics."""
