@@ -149,6 +149,9 @@ def build_assembly(
     n_points: int = sampling.N_POINTS,
     max_parts: int = MAX_PARTS,
     share_geometry: list[int] | None = None,
+    points: list[np.ndarray] | None = None,
+    groups: list[list[int]] | None = None,
+    order: list[int] | None = None,
 ) -> Assembly:
     """Apply the project's conventions to parts given as meshes in an assembled (Z-up) frame.
 
@@ -163,6 +166,10 @@ def build_assembly(
         share_geometry: optional per part index of a part with identical geometry; such parts
             reuse that part's canonical mesh and points (legs, slats), which is both faster and
             makes equivalent parts exactly equal.
+        points: optional per part ``(P, 3)`` surface points in the same assembled frame (a
+            dataset's own sampling); when given they are used instead of sampling.
+        groups, order: optional equivalence groups and placement order from the source dataset;
+            when omitted they are derived by the AABB-diagonal rule and the paper's order rule.
     """
     n = len(world_meshes)
     if n == 0:
@@ -188,19 +195,25 @@ def build_assembly(
             poses[i] = P.matrix_to_pose(moved @ P.pose_to_matrix(poses[src]))
             parts.append(Part(ref.vertices, ref.faces, ref.points, labels[i]))
             continue
-        dense = sampling.sample_surface(v, f, sampling.N_SURFACE_SAMPLES, rng)
+        if points is not None:
+            dense = np.asarray(points[i], dtype=np.float64) * scale + offset
+        else:
+            dense = sampling.sample_surface(v, f, sampling.N_SURFACE_SAMPLES, rng)
         centre, rot = sampling.pca_frame(v, f, dense)
         canon_v = (v - centre) @ rot
         canon_dense = (dense - centre) @ rot
-        pts = canon_dense[sampling.farthest_point_sampling(canon_dense, n_points)].astype(np.float32)
+        if points is not None and len(canon_dense) <= n_points:
+            pts = canon_dense.astype(np.float32)
+        else:
+            pts = canon_dense[sampling.farthest_point_sampling(canon_dense, n_points)].astype(np.float32)
         poses[i, :3] = centre
         poses[i, 3:] = P.matrix_to_quat(rot)
         parts.append(Part(canon_v, f, pts, labels[i]))
-    diagonals = np.array([p.aabb_diagonal for p in parts])
-    groups = sampling.equivalence_groups(diagonals)
-    lo, hi = _bounds(parts, poses)
-    eye = view_camera(0, lo, hi).eye
-    order = sampling.ground_truth_order(poses[:, :3], groups, eye)
+    if groups is None:
+        groups = sampling.equivalence_groups(np.array([p.aabb_diagonal for p in parts]))
+    if order is None:
+        lo, hi = _bounds(parts, poses)
+        order = sampling.ground_truth_order(poses[:, :3], groups, view_camera(0, lo, hi).eye)
     asm = Assembly(assembly_id, category, parts, poses, groups, order, dict(metadata or {}))
     asm.validate()
     return asm

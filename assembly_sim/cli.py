@@ -47,7 +47,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``assembly-sim`` console script."""
     parser = build_parser()
@@ -58,7 +57,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"assembly-sim {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"assembly-sim {args.command}: interrupted; finished work is kept, rerun to resume", file=sys.stderr)
+        print(
+            f"assembly-sim {args.command}: interrupted; finished work is kept, rerun to resume",
+            file=sys.stderr,
+        )
         return 130
 
 

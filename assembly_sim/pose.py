@@ -126,7 +126,12 @@ def random_quat(rng: np.random.Generator, size: int | tuple[int, ...] = ()) -> n
     u1, u2, u3 = rng.random((3, *size))
     a, b = np.sqrt(1 - u1), np.sqrt(u1)
     q = np.stack(
-        [a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)],
+        [
+            a * np.sin(2 * np.pi * u2),
+            a * np.cos(2 * np.pi * u2),
+            b * np.sin(2 * np.pi * u3),
+            b * np.cos(2 * np.pi * u3),
+        ],
         axis=-1,
     )
     return normalize_quat(q)

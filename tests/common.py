@@ -16,7 +16,9 @@ def assert_close(actual, expected, rtol: float = 1e-5, atol: float = 1e-8, msg: 
     err = np.abs(a - e) - (atol + rtol * np.abs(e))
     if np.any(err > 0):
         k = np.unravel_index(np.argmax(err), a.shape)
-        raise AssertionError(f"{msg} not close at {k}: {a[k]} vs {e[k]} (max abs diff {np.abs(a - e).max():.3g})")
+        raise AssertionError(
+            f"{msg} not close at {k}: {a[k]} vs {e[k]} (max abs diff {np.abs(a - e).max():.3g})"
+        )
 
 
 def box_table(seed: int = 0, leg: str = "box") -> Assembly:
@@ -31,7 +33,12 @@ def box_table(seed: int = 0, leg: str = "box") -> Assembly:
             m.apply_translation((x, y, 0.35))
             meshes.append((m.vertices, m.faces))
     return build_assembly(
-        "box_table", "table", meshes, ["top", "leg", "leg", "leg", "leg"], seed=seed, share_geometry=[0, 1, 1, 1, 1]
+        "box_table",
+        "table",
+        meshes,
+        ["top", "leg", "leg", "leg", "leg"],
+        seed=seed,
+        share_geometry=[0, 1, 1, 1, 1],
     )
 
 

@@ -28,7 +28,7 @@ def mesh_area(vertices: np.ndarray, faces: np.ndarray) -> float:
 def sample_surface(
     vertices: np.ndarray, faces: np.ndarray, count: int, rng: np.random.Generator
 ) -> np.ndarray:
-    """``count`` points uniformly distributed over the mesh surface (area-weighted). Returns ``(count, 3)``."""
+    """``count`` points uniformly distributed over the mesh surface (area-weighted): ``(count, 3)``."""
     tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
     areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     total = areas.sum()
@@ -50,7 +50,9 @@ def farthest_point_sampling(points: np.ndarray, count: int, start: int = 0) -> n
     points = np.ascontiguousarray(points, dtype=np.float32)
     if count >= len(points):
         return np.arange(len(points))
-    return np.asarray(fpsample.bucket_fps_kdline_sampling(points, count, h=5, start_idx=start), dtype=np.int64)
+    return np.asarray(
+        fpsample.bucket_fps_kdline_sampling(points, count, h=5, start_idx=start), dtype=np.int64
+    )
 
 
 def sample_part_points(
@@ -144,9 +146,7 @@ def equivalence_groups(diagonals: np.ndarray, tolerance: float = GROUP_TOLERANCE
     return sorted(groups, key=lambda g: g[0])
 
 
-def ground_truth_order(
-    centres: np.ndarray, groups: list[list[int]], camera_eye: np.ndarray
-) -> list[int]:
+def ground_truth_order(centres: np.ndarray, groups: list[list[int]], camera_eye: np.ndarray) -> list[int]:
     """The paper's assembly order rule.
 
     Groups are ordered bottom to top by the mean z of their parts' centres; within a group the

@@ -1,0 +1,211 @@
+"""The project's dataset folder: human-inspectable, pickle-free, written atomically.
+
+Layout::
+
+    DATASET/
+      index.json                 {"format": "assembly-sim-dataset", "version": 1,
+                                  "assemblies": [{"id", "category", "n_parts", "path"}, ...]}
+      <id>/
+        assembly.json            id, category, poses (N x 7, wxyz), groups, order, labels, metadata
+        points.npy               (N, 1000, 3) float32 canonical points
+        parts/NN.obj             canonical-frame part meshes
+        manual/ ...              written by ``assembly-sim render``
+
+``assembly.json`` is written last, so an assembly folder without it is incomplete and is redone.
+:func:`load_dataset` also reads the public layouts (Manual-PA release, IKEA-Manual) read-only; see
+:mod:`assembly_sim.datasets.layouts`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from assembly_sim import atomic_io
+from assembly_sim.assembly import MAX_PARTS, Assembly, Part
+from assembly_sim.errors import UserError
+from assembly_sim.geometry.obj import read_obj, write_obj
+
+FORMAT = "assembly-sim-dataset"
+VERSION = 1
+INDEX = "index.json"
+ASSEMBLY_JSON = "assembly.json"
+
+
+def save_assembly(assembly: Assembly, folder: str | Path) -> Path:
+    """Write one assembly folder (part OBJs, points, then ``assembly.json`` as the completion mark)."""
+    folder = Path(folder)
+    (folder / "parts").mkdir(parents=True, exist_ok=True)
+    for i, part in enumerate(assembly.parts):
+        write_obj(folder / "parts" / f"{i:02d}.obj", part.vertices, part.faces)
+    atomic_io.save_npy(folder / "points.npy", assembly.canonical_points().astype(np.float32))
+    atomic_io.write_json(
+        folder / ASSEMBLY_JSON,
+        {
+            "format_version": VERSION,
+            "id": assembly.id,
+            "category": assembly.category,
+            "n_parts": assembly.n_parts,
+            "poses": np.round(assembly.poses, 12).tolist(),
+            "groups": assembly.groups,
+            "order": list(assembly.order),
+            "labels": [p.label for p in assembly.parts],
+            "metadata": assembly.metadata,
+        },
+    )
+    return folder
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise UserError("file not found", path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise UserError(f"malformed JSON ({err})", path) from None
+
+
+def load_assembly(folder: str | Path, max_parts: int = MAX_PARTS) -> Assembly:
+    """Read one assembly folder written by :func:`save_assembly`; bad content raises :class:`UserError`."""
+    folder = Path(folder)
+    meta = _read_json(folder / ASSEMBLY_JSON)
+    try:
+        n = int(meta["n_parts"])
+        poses = np.asarray(meta["poses"], dtype=np.float64)
+        groups = [[int(i) for i in g] for g in meta["groups"]]
+        order = [int(i) for i in meta["order"]]
+        labels = list(meta.get("labels") or [""] * n)
+        asm_id, category = str(meta["id"]), str(meta["category"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise UserError(f"missing or malformed field ({err})", folder / ASSEMBLY_JSON) from None
+    if n > max_parts:
+        raise UserError(f"{n} parts exceed the configured maximum of {max_parts}", folder / ASSEMBLY_JSON)
+    points_path = folder / "points.npy"
+    try:
+        points = np.load(points_path, allow_pickle=False)
+    except FileNotFoundError:
+        raise UserError("file not found", points_path) from None
+    except (ValueError, OSError, EOFError) as err:
+        raise UserError(f"unreadable or truncated .npy ({err})", points_path) from None
+    if points.ndim != 3 or points.shape[0] != n or points.shape[2] != 3:
+        raise UserError(f"expected shape ({n}, P, 3), got {points.shape}", points_path)
+    parts = []
+    for i in range(n):
+        obj = folder / "parts" / f"{i:02d}.obj"
+        try:
+            v, f = read_obj(obj)
+        except FileNotFoundError:
+            raise UserError("file not found", obj) from None
+        except ValueError as err:
+            raise UserError(f"malformed OBJ ({err})", obj) from None
+        parts.append(Part(v, f, points[i].astype(np.float32), labels[i] if i < len(labels) else ""))
+    asm = Assembly(asm_id, category, parts, poses, groups, order, dict(meta.get("metadata") or {}))
+    try:
+        asm.validate()
+    except ValueError as err:
+        raise UserError(str(err), folder) from None
+    return asm
+
+
+def write_index(root: str | Path, entries: list[dict], extra: dict | None = None) -> Path:
+    """Atomically write ``index.json`` listing ``entries`` (dicts with id, category, n_parts, path)."""
+    return atomic_io.write_json(
+        Path(root) / INDEX, {"format": FORMAT, "version": VERSION, **(extra or {}), "assemblies": entries}
+    )
+
+
+def index_entry(assembly: Assembly, path: str) -> dict:
+    """The ``index.json`` entry describing ``assembly`` stored under ``path`` (relative)."""
+    return {"id": assembly.id, "category": assembly.category, "n_parts": assembly.n_parts, "path": path}
+
+
+class Dataset:
+    """A read-only, lazily loaded collection of assemblies.
+
+    ``len(ds)``, ``ds.ids``, ``ds[i]`` / ``ds.get(id)`` (an :class:`Assembly`), iteration, and
+    ``ds.assembly_dir(id)`` (the writable folder of an assembly; only for the project's own layout).
+    """
+
+    def __init__(
+        self,
+        root: Path,
+        entries: list[dict],
+        loader: Callable[[dict], Assembly],
+        layout: str = FORMAT,
+    ) -> None:
+        self.root = root
+        self.layout = layout
+        self._entries = entries
+        self._by_id = {e["id"]: e for e in entries}
+        self._loader = loader
+
+    @property
+    def ids(self) -> list[str]:
+        """Assembly ids in index order."""
+        return [e["id"] for e in self._entries]
+
+    @property
+    def entries(self) -> list[dict]:
+        """Index entries (id, category, n_parts, ...) without loading any assembly."""
+        return list(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __getitem__(self, i: int) -> Assembly:
+        return self._loader(self._entries[i])
+
+    def __iter__(self) -> Iterator[Assembly]:
+        for e in self._entries:
+            yield self._loader(e)
+
+    def __contains__(self, assembly_id: str) -> bool:
+        return assembly_id in self._by_id
+
+    def get(self, assembly_id: str) -> Assembly:
+        """The assembly with id ``assembly_id`` (``KeyError`` if absent)."""
+        return self._loader(self._by_id[assembly_id])
+
+    def assembly_dir(self, assembly_id: str) -> Path:
+        """The folder holding ``assembly_id`` (manuals are written inside it)."""
+        if self.layout != FORMAT:
+            raise UserError(
+                f"a {self.layout} dataset is read-only; convert it first with "
+                "'assembly-sim convert SRC --out DIR'",
+                self.root,
+            )
+        return self.root / self._by_id[assembly_id]["path"]
+
+
+def load_dataset(root: str | Path, max_parts: int = MAX_PARTS) -> Dataset:
+    """Open a dataset folder: the project's layout, or a public one (Manual-PA release, IKEA-Manual).
+
+    Raises :class:`UserError` naming the folder when it is missing or in no known layout.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise UserError("dataset folder not found", root)
+    index = root / INDEX
+    if index.exists():
+        meta = _read_json(index)
+        if meta.get("format") != FORMAT or not isinstance(meta.get("assemblies"), list):
+            raise UserError(f"not an {FORMAT} index", index)
+        entries = meta["assemblies"]
+        for k, e in enumerate(entries):
+            if not isinstance(e, dict) or not {"id", "path"} <= set(e):
+                raise UserError(f"entry {k} lacks 'id' or 'path'", index)
+        return Dataset(root, entries, lambda e: load_assembly(root / e["path"], max_parts))
+    from assembly_sim.datasets import layouts
+
+    found = layouts.detect(root, max_parts)
+    if found is None:
+        raise UserError(
+            "not a dataset folder: no index.json (assembly-sim layout), data/*/meta.json "
+            "(Manual-PA layout) or main_data.json (IKEA-Manual layout)",
+            root,
+        )
+    return found
