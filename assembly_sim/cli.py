@@ -28,9 +28,36 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    from assembly_sim.datasets.generate_cmd import run_generate
+    from assembly_sim.datasets import generation, procedural
 
-    return run_generate(args)
+    cats = list(procedural.CATEGORIES) if args.category == "all" else [args.category]
+    for c in cats:
+        if c not in procedural.CATEGORIES:
+            raise UserError(f"unknown category {c!r}; choose from {', '.join(procedural.CATEGORIES)} or all")
+    if args.count < 0:
+        raise UserError(f"--count must be >= 0, got {args.count}")
+    if not 2 <= args.max_parts <= 20:
+        raise UserError(f"--max-parts must be between 2 and 20, got {args.max_parts}")
+    if args.out is None:
+        if args.preview or args.obj:
+            raise UserError("--preview and --obj need --out")
+        asms = [
+            procedural.generate(c, args.seed + k, max_parts=args.max_parts)
+            for c in cats
+            for k in range(args.count)
+        ]
+        entries = [{"category": a.category, "n_parts": a.n_parts} for a in asms]
+        templates = {c: [a.metadata["template"] for a in asms if a.category == c] for c in cats}
+    else:
+        entries = generation.generate_dataset(
+            args.out, cats, args.count, args.seed, args.max_parts, preview=args.preview, obj=args.obj
+        )
+        templates = None
+    if entries:
+        print(generation.summarize(entries, templates))
+    if args.out is not None:
+        print(f"dataset: {args.out} ({len(entries)} assemblies)")
+    return 0
 
 
 COMMANDS = [_add_generate]
