@@ -16,7 +16,8 @@ Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T
 
 
 def _ply(path, pts):
-    head = f"ply\nformat ascii 1.0\nelement vertex {len(pts)}\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    props = "property float x\nproperty float y\nproperty float z\n"
+    head = f"ply\nformat ascii 1.0\nelement vertex {len(pts)}\n{props}end_header\n"
     path.write_text(head + "\n".join(f"{x} {y} {z}" for x, y, z in pts) + "\n")
 
 
