@@ -60,7 +60,25 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = [_add_generate]
+def _add_convert(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "convert", help="copy a Manual-PA or IKEA-Manual layout dataset into this project's layout"
+    )
+    p.add_argument("src", help="dataset folder in any readable layout")
+    p.add_argument("--out", required=True, help="dataset folder to write")
+    p.set_defaults(func=_cmd_convert)
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from assembly_sim.datasets import generation
+
+    entries = generation.convert_dataset(args.src, args.out)
+    print(generation.summarize(entries))
+    print(f"dataset: {args.out} ({len(entries)} assemblies)")
+    return 0
+
+
+COMMANDS = [_add_generate, _add_convert]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -101,3 +101,25 @@ def test_ikea_missing_parts(tmp_path):
     (tmp_path / "main_data.json").write_text(json.dumps([{"category": "Chair", "name": "ivar"}]))
     with pytest.raises(UserError, match="no part OBJs"):
         load_dataset(tmp_path)[0]
+
+
+def test_convert_command_writes_project_layout(tmp_path, capsys):
+    from assembly_sim.cli import main
+
+    asm = box_table()
+    write_manualpa_fixture(tmp_path / "src", asm)
+    assert main(["convert", str(tmp_path / "src"), "--out", str(tmp_path / "out")]) == 0
+    ds = load_dataset(tmp_path / "out")
+    assert ds.layout == "assembly-sim-dataset" and ds.ids == ["1042"]
+    assert_close(ds[0].world_points(), asm.world_points(), atol=1e-5)
+    assert ds.assembly_dir("1042").is_dir()
+    # A rerun keeps what is there.
+    assert main(["convert", str(tmp_path / "src"), "--out", str(tmp_path / "out")]) == 0
+
+
+def test_convert_bad_source_is_one_line_error(tmp_path, capsys):
+    from assembly_sim.cli import main
+
+    assert main(["convert", str(tmp_path / "missing"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "dataset folder not found" in err

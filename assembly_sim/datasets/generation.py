@@ -89,6 +89,33 @@ def generate_dataset(
     return [entries[f"{c}_{s:06d}"] for c, s in jobs]
 
 
+def convert_dataset(src: str | Path, out: str | Path, progress: bool = True) -> list[dict]:
+    """Copy any readable dataset (e.g. the Manual-PA or IKEA-Manual layout) into the project's layout.
+
+    Assemblies already converted (their ``assembly.json`` exists) are kept, so a rerun resumes.
+    """
+    ds = folder.load_dataset(src)
+    out = Path(out)
+    if out.resolve() == Path(src).resolve():
+        raise UserError("--out must differ from the source dataset", out)
+    out.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for entry in tqdm(ds.entries, desc="convert", unit="asm", disable=not progress):
+        name = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in entry["id"])
+        done = out / name / folder.ASSEMBLY_JSON
+        if done.exists():
+            meta = json.loads(done.read_text(encoding="utf-8"))
+            entries.append(
+                {"id": meta["id"], "category": meta["category"], "n_parts": meta["n_parts"], "path": name}
+            )
+            continue
+        asm = ds.get(entry["id"])
+        folder.save_assembly(asm, out / name)
+        entries.append(folder.index_entry(asm, name))
+    folder.write_index(out, entries, {"converted_from": str(src)})
+    return entries
+
+
 def write_assembled_obj(asm: Assembly, path: Path) -> None:
     """The assembled shape as one OBJ with an ``o part_NN`` object per part."""
     from assembly_sim import atomic_io
