@@ -78,7 +78,29 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = [_add_generate, _add_convert]
+def _add_render(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("render", help="draw the instruction manual of every assembly in a dataset folder")
+    p.add_argument("dataset", help="dataset folder (this project's layout)")
+    p.add_argument("--views", choices=["single", "multi"], default="single",
+                   help="single: every step from view 0; multi: random cube views, last step view 0")
+    p.add_argument("--multi-part", action="store_true", help="one step per group of equivalent parts")
+    p.add_argument("--size", type=int, default=224, help="image size in pixels (square)")
+    p.add_argument("--seed", type=int, default=0, help="seeds the view choice of --views multi")
+    p.add_argument("--overwrite", action="store_true", help="redo manuals that already exist")
+    p.set_defaults(func=_cmd_render)
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from assembly_sim.manual.render_cmd import manual_subfolder, render_dataset
+
+    counts = render_dataset(args.dataset, args.views, args.multi_part, args.size, args.overwrite, args.seed)
+    sub = manual_subfolder(args.views, args.multi_part)
+    print(f"{sub}: {counts['rendered']} rendered, {counts['skipped']} already present"
+          " (--overwrite redoes them)")
+    return 0
+
+
+COMMANDS = [_add_generate, _add_convert, _add_render]
 
 
 def build_parser() -> argparse.ArgumentParser:

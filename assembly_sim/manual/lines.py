@@ -1,0 +1,204 @@
+"""Technical line drawings from z-buffers: silhouettes, part boundaries and crease edges.
+
+Lines are found in image space on a supersampled grid, then box-filtered down, which gives
+anti-aliased lines of a uniform width and removes hidden lines for free (only the visible surface
+is ever looked at). Three kinds of line, as in a Freestyle manual:
+
+- silhouettes and part boundaries: neighbouring pixels showing different parts (or a part and the
+  paper) — computed on the composite of a step, so they follow occlusion between parts;
+- creases: neighbouring pixels of one part whose faces meet at more than ``crease_deg`` degrees
+  (normals are turned towards the camera first, so inconsistent winding does not matter);
+- self-occlusion contours: neighbouring pixels of one part lying on surfaces more than
+  ``gap_px`` pixel footprints apart (a concave part overlapping itself).
+
+Creases and self-occlusion depend on one part alone, so they are found once per part and view
+(:func:`part_layer`); a step is then a depth composite of its parts' layers
+(:class:`Compositor`), which is what makes a whole manual cheap to draw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from assembly_sim.camera import Camera
+from assembly_sim.manual.raster import Raster, rasterize
+
+
+@dataclass(frozen=True)
+class LineStyle:
+    """How lines are drawn.
+
+    Attributes:
+        supersample: lines are found on a grid this many times finer, then averaged down.
+        line_width: line width in output pixels.
+        crease_deg: a crease is drawn where adjacent faces meet at more than this angle.
+        gap_px: a part's surfaces farther apart than this many pixel footprints are separated by
+            a contour line (self-occlusion).
+    """
+
+    supersample: int = 2
+    line_width: float = 1.0
+    crease_deg: float = 30.0
+    gap_px: float = 4.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` for a style that cannot be drawn."""
+        if int(self.supersample) != self.supersample or self.supersample < 1:
+            raise ValueError(f"supersample must be a positive integer, got {self.supersample}")
+        if not self.line_width > 0:
+            raise ValueError(f"line_width must be positive, got {self.line_width}")
+        if not 0 < self.crease_deg < 180:
+            raise ValueError(f"crease_deg must be in (0, 180), got {self.crease_deg}")
+
+
+DEFAULT_STYLE = LineStyle()
+
+
+@dataclass
+class PartLayer:
+    """One part rasterised in one (supersampled) view, with its own crease/contour pixels.
+
+    Attributes:
+        raster: the part's visible surface (crop, depth, face index).
+        lines: ``(h, w)`` bool, crease and self-occlusion line pixels inside the crop.
+    """
+
+    raster: Raster
+    lines: np.ndarray
+
+
+def supersampled(camera: Camera, factor: int) -> Camera:
+    """The same camera with ``factor`` times as many pixels per side (same field of view)."""
+    return Camera(camera.eye, camera.target, camera.up, camera.fov_y_deg, camera.width * factor,
+                  camera.height * factor)
+
+
+def part_layer(
+    vertices: np.ndarray, faces: np.ndarray, camera: Camera, style: LineStyle = DEFAULT_STYLE
+) -> PartLayer:
+    """Rasterise one posed part and find its creases and self-occlusion contours.
+
+    Args:
+        vertices: ``(V, 3)`` world-frame vertices of the posed part.
+        faces: ``(F, 3)`` triangles.
+        camera: the camera at the resolution to draw at (already supersampled).
+    """
+    ext = camera.extrinsic
+    vc = np.asarray(vertices, dtype=np.float64) @ ext[:3, :3].T + ext[:3, 3]
+    faces = np.asarray(faces, dtype=np.int64)
+    ras = rasterize(vc, faces, camera.intrinsic, camera.height, camera.width)
+    lines = np.zeros(ras.shape, dtype=bool)
+    if lines.size == 0:
+        return PartLayer(ras, lines)
+    tri = vc[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    # The visible side of a face faces the camera (at the origin of the camera frame).
+    n[np.einsum("ij,ij->i", n, tri.sum(axis=1)) > 0] *= -1
+    covered = ras.covered
+    nrm = n[np.maximum(ras.face, 0)]
+    k = camera.intrinsic
+    h, w = ras.shape
+    r0, c0 = ras.origin
+    ray_x = ((np.arange(c0, c0 + w) + 0.5 - k[0, 2]) / k[0, 0])[None, :]
+    ray_y = ((np.arange(r0, r0 + h) + 0.5 - k[1, 2]) / k[1, 1])[:, None]
+    z = np.where(covered, ras.depth, 0.0).astype(np.float64)
+    pts = np.stack([z * ray_x, z * ray_y, z], axis=-1)
+    cos_crease = np.cos(np.deg2rad(style.crease_deg))
+    footprint = style.gap_px / k[0, 0]
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        a, b = tuple(a), tuple(b)
+        both = covered[a] & covered[b]
+        na, nb = nrm[a], nrm[b]
+        crease = np.einsum("...i,...i->...", na, nb) < cos_crease
+        d = pts[b] - pts[a]
+        # Distance of each point from the other's face plane; a crease keeps one of them tiny.
+        gap = np.minimum(np.abs(np.einsum("...i,...i->...", na, d)),
+                         np.abs(np.einsum("...i,...i->...", nb, d)))
+        edge = both & (crease | (gap > footprint * np.minimum(z[a], z[b])))
+        lines[a] |= edge
+        lines[b] |= edge
+    return PartLayer(ras, lines)
+
+
+class Compositor:
+    """Depth-composites part layers into one step and draws its lines.
+
+    Parts can be added in any order; the nearest surface wins each pixel (exact ties keep the
+    part added first). Buffers are at the supersampled resolution.
+    """
+
+    def __init__(self, height: int, width: int) -> None:
+        self.depth = np.full((height, width), np.inf, dtype=np.float32)
+        self.ids = np.full((height, width), -1, dtype=np.int16)
+        self.inner = np.zeros((height, width), dtype=bool)
+
+    def copy(self) -> Compositor:
+        """An independent copy of the current buffers."""
+        out = Compositor.__new__(Compositor)
+        out.depth, out.ids, out.inner = self.depth.copy(), self.ids.copy(), self.inner.copy()
+        return out
+
+    def add(self, layer: PartLayer, part_id: int) -> None:
+        """Composite ``layer`` as part ``part_id``."""
+        h, w = layer.raster.shape
+        if h == 0 or w == 0:
+            return
+        r0, c0 = layer.raster.origin
+        region = (slice(r0, r0 + h), slice(c0, c0 + w))
+        closer = layer.raster.depth < self.depth[region]
+        self.depth[region][closer] = layer.raster.depth[closer]
+        self.ids[region][closer] = part_id
+        self.inner[region][closer] = layer.lines[closer]
+
+    def line_mask(self, style: LineStyle = DEFAULT_STYLE) -> np.ndarray:
+        """``(H, W)`` bool line pixels at the supersampled resolution."""
+        ids = self.ids
+        out = self.inner.copy()
+        dx = ids[:, 1:] != ids[:, :-1]
+        out[:, 1:] |= dx
+        out[:, :-1] |= dx
+        dy = ids[1:, :] != ids[:-1, :]
+        out[1:, :] |= dy
+        out[:-1, :] |= dy
+        # Boundaries marked on both sides are two fine pixels wide; widen to the requested width.
+        return dilate(out, int(round((style.line_width * style.supersample - 2.0) / 2.0)))
+
+
+def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Dilate a bool image ``(H, W)`` by ``radius`` pixels with a square structuring element."""
+    out = mask
+    for _ in range(max(0, radius)):
+        grown = out.copy()
+        grown[1:] |= out[:-1]
+        grown[:-1] |= out[1:]
+        g2 = grown.copy()
+        g2[:, 1:] |= grown[:, :-1]
+        g2[:, :-1] |= grown[:, 1:]
+        out = g2
+    return out
+
+
+def downsample_lines(lines: np.ndarray, factor: int) -> np.ndarray:
+    """Box-filter a fine line mask ``(H*f, W*f)`` into a ``(H, W)`` uint8 drawing (255 = paper)."""
+    h, w = lines.shape[0] // factor, lines.shape[1] // factor
+    if factor == 1:
+        return np.where(lines, 0, 255).astype(np.uint8)
+    cover = lines.reshape(h, factor, w, factor).sum(axis=(1, 3), dtype=np.int32)
+    return (255 - (255 * cover + (factor * factor) // 2) // (factor * factor)).astype(np.uint8)
+
+
+def downsample_any(mask: np.ndarray, factor: int) -> np.ndarray:
+    """``(H, W)`` bool: output pixels where any fine pixel of ``mask`` ``(H*f, W*f)`` is set."""
+    h, w = mask.shape[0] // factor, mask.shape[1] // factor
+    return mask.reshape(h, factor, w, factor).any(axis=(1, 3))
+
+
+def downsample_ids(ids: np.ndarray, factor: int) -> np.ndarray:
+    """``(H, W)`` part ids sampled at the fine pixel nearest each output pixel's centre."""
+    return ids[factor // 2 :: factor, factor // 2 :: factor].copy()
