@@ -1,0 +1,34 @@
+"""Gymnasium environments for manual-guided sequential part assembly, and reference agents.
+
+Importing this package registers the env ids (Gymnasium 1.x has no entry-point discovery)::
+
+    import gymnasium as gym
+    import envs
+
+    env = gym.make("assembly_sim/ManualAssembly-v0", category="table", seeds=(0, 50))
+
+- ``assembly_sim/ManualAssembly-v0``: the manual's order is given; the action is the part's pose.
+- ``assembly_sim/ManualAssemblyOrder-v0``: the agent also picks which remaining part to place.
+
+The package imports no torch (agents work from prediction files).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from envs.manual_assembly import ManualAssemblyEnv, ManualAssemblyOrderEnv
+
+ORDER_GIVEN_ID = "assembly_sim/ManualAssembly-v0"
+ORDER_CHOSEN_ID = "assembly_sim/ManualAssemblyOrder-v0"
+ENV_IDS = (ORDER_GIVEN_ID, ORDER_CHOSEN_ID)
+
+for _id, _entry in (
+    (ORDER_GIVEN_ID, "envs.manual_assembly:ManualAssemblyEnv"),
+    (ORDER_CHOSEN_ID, "envs.manual_assembly:ManualAssemblyOrderEnv"),
+):
+    if _id not in gym.registry:
+        # Episodes end when every part is placed, so no TimeLimit is needed.
+        gym.register(id=_id, entry_point=_entry, nondeterministic=False)
+
+__all__ = ["ENV_IDS", "ORDER_CHOSEN_ID", "ORDER_GIVEN_ID", "ManualAssemblyEnv", "ManualAssemblyOrderEnv"]

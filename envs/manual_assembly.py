@@ -1,0 +1,165 @@
+"""The two registered envs: manual-guided sequential assembly with the order given or chosen."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from envs import action as A
+from envs.base import SequentialAssemblyEnv
+
+
+class ManualAssemblyEnv(SequentialAssemblyEnv):
+    """Assemble a furniture part by part, following its instruction manual.
+
+    ## Description
+    An episode is one furniture (procedural, or from a dataset folder) with its step-by-step
+    manual rendered as line drawings. The parts are given as canonical point clouds (centred,
+    PCA axes, the shape's scale). At every step the agent sees the current step diagram and the
+    difference from the previous one, is told which part the manual adds (the manual's order,
+    one part per step), and places that part with a 6-DoF pose. Placing a part puts it into a
+    physics scene (PyBullet, convex hulls from CoACD): the env measures its interpenetration
+    with the parts already placed (FCL), welds it to the parts it touches, lets the partial
+    assembly settle briefly under gravity and reports whether anything moved.
+
+    ## Action Space
+    `Box(-1, 1, (6,), float32)`, a pose in the world frame (Z up, metres; the assembled shape's
+    bounding-box diagonal is 1, it is centred in x, y and rests on z = 0):
+
+    | index | meaning | decoding |
+    |-------|---------|----------|
+    | 0, 1  | translation x, y | `t = 0.5 * a` (x, y in [-0.5, 0.5]) |
+    | 2     | translation z | `t = 0.5 * (a + 1)` (z in [0, 1]) |
+    | 3..5  | rotation, axis-angle | `rotvec = pi * a` (radians) |
+
+    The decoded pose moves the part's canonical points: `p_world = R p_canonical + t`. Entries
+    outside [-1, 1] are clipped; NaN or infinite entries raise `ValueError`. Use
+    `envs.action.pose_to_action` / `action_to_pose` to convert from/to `[tx, ty, tz, qw, qx, qy, qz]`.
+
+    ## Observation Space
+    `Dict` of fixed-shape arrays (`M = max_parts`, `K = n_points`, `S = image_size`):
+
+    | key | space | content |
+    |-----|-------|---------|
+    | `diagram` | `Box(0, 255, (1, S, S), uint8)` | the current step's diagram (when done: the last) |
+    | `diagram_diff` | `Box(0, 255, (1, S, S), uint8)` | its difference from the previous diagram |
+    | `part_points` | `Box(-1, 1, (M, K, 3), float32)` | canonical points per part (FPS subset), 0-padded |
+    | `part_mask` | `Box(0, 1, (M,), float32)` | 1 for the furniture's real parts |
+    | `placed` | `Box(0, 1, (M,), float32)` | 1 for parts already placed |
+    | `placed_poses` | `Box(-1, 1, (M, 7), float32)` | poses `[t, q_wxyz]` of placed parts, 0 elsewhere |
+    | `step` | `Discrete(M + 1)` | number of parts placed so far |
+    | `target_part` | `Box(0, 1, (M,), float32)` | one-hot: the part to place now (zeros when done) |
+
+    ## Rewards
+    `reward_mode="dense"` (per step, in [-3, 1]):
+    `-min(CD / 0.1, 1) + 1[CD <= 0.01] - 0.5 * min(new interpenetrating pairs, 2)
+    - 1.0 * (newly displaced parts / placed parts)`. `CD` is the squared chamfer distance of the
+    placed part against its matched ground-truth slot: equivalent parts (a chair's legs) are
+    interchangeable, so a placement claims the closest slot of its group that no earlier placement
+    has claimed. The physics terms count only what the ground truth does not do itself: a pair
+    that interpenetrates where the matched ground-truth slots do not, and a part that moves while
+    the same slots at their ground-truth poses, settled alone, do not (with `physics=False` both
+    terms are 0). Placing every part exactly earns `n_parts`.
+    `reward_mode="sparse"`: 1 on the last step if every part is within the PA threshold (success),
+    else 0.
+
+    ## Starting State
+    A furniture is drawn uniformly from the source with the env's seeded RNG (or named by
+    `reset(options={"index": k})` / `{"assembly_id": id}`); no part is placed.
+
+    ## Episode End
+    Termination: when every part of the furniture has been placed (`n_parts` steps). There is no
+    truncation. `info` after each step holds `part`, `matched_part`, `part_cd`, `correct`,
+    `placed_count` and, with physics on, `penetration_depth`, `interpenetrating_parts`,
+    `new_interpenetrations`, `displaced_parts`, `new_displaced`, `max_displacement`; the last step
+    adds `is_success` and `episode` with the episode's `pa`, `sr`, `kt`, `part_cd` (official
+    Hungarian matching) and, with physics on, a `physics` summary.
+
+    ## Arguments
+    ```python
+    import gymnasium as gym
+    import envs  # registers the ids
+    env = gym.make("assembly_sim/ManualAssembly-v0", category="chair", seeds=(0, 100))
+    ```
+    * `dataset`: a dataset folder (takes precedence over `category`); `assemblies`: a list of
+      `Assembly` objects (takes precedence over both).
+    * `category` (`"chair"`, `"table"`, `"storage"` or `"all"`) and `seeds=(first, end)`: the
+      procedural furniture to draw from.
+    * `max_parts=20`: padding size of the per-part arrays (furniture with more parts is refused).
+    * `image_size=64`: side of the diagram images (SB3's CNN extractor needs >= 36).
+    * `n_points=128`: points per part in the observation.
+    * `reward_mode="dense"` or `"sparse"`.
+    * `physics=True`: interpenetration and settling after every placement (off: geometry only).
+    * `settle_seconds=0.25`: simulated settling time per step (stops early once at rest).
+    * `render_mode=None` or `"rgb_array"`; `render_size=256`: the picture is the step diagram
+      beside the shaded scene, `(render_size, 2 * render_size, 3)`.
+
+    ## Version History
+    * v0: Initial version.
+    """
+
+    def _observation_spaces(self) -> dict[str, spaces.Space]:
+        return {"target_part": spaces.Box(0.0, 1.0, (self.max_parts,), np.float32)}
+
+    def _next_part(self) -> int | None:
+        k = len(self._sequence)
+        order = self.assembly.order
+        return order[k] if k < len(order) else None
+
+    def _select_part(self, action: np.ndarray) -> int:
+        return int(self._next_part())
+
+    def _extra_obs(self) -> dict[str, Any]:
+        onehot = np.zeros(self.max_parts, np.float32)
+        nxt = self._next_part()
+        if nxt is not None:
+            onehot[nxt] = 1.0
+        return {"target_part": onehot}
+
+
+class ManualAssemblyOrderEnv(SequentialAssemblyEnv):
+    """Assemble a furniture part by part from its manual, choosing which part each step adds.
+
+    ## Description
+    As `assembly_sim/ManualAssembly-v0`, except that the agent is not told which part the
+    current diagram adds: it picks one of the parts not yet placed, then places it. This is the
+    full Manual-PA problem (order and poses) posed sequentially.
+
+    ## Action Space
+    `Box(-1, 1, (6 + max_parts,), float32)`: entries 0..5 are the pose, decoded as in
+    `ManualAssembly-v0` (translation `0.5 * a` for x, y and `0.5 * (a + 1)` for z; axis-angle
+    rotation `pi * a`); entries `6 + i` are scores, and the part placed is the argmax of the
+    scores over the parts not yet placed (padding and placed parts are ignored; ties go to the
+    lowest index). Out-of-range entries are clipped; NaN or infinite entries raise `ValueError`.
+
+    ## Observation Space
+    As `ManualAssembly-v0` without `target_part`: `diagram`, `diagram_diff`, `part_points`,
+    `part_mask`, `placed`, `placed_poses`, `step`.
+
+    ## Rewards
+    As `ManualAssembly-v0`. The chosen part is scored against the slots of its own equivalence
+    group, so placing a leg where the seat belongs is wrong whatever the diagram shows.
+
+    ## Starting State
+    As `ManualAssembly-v0`.
+
+    ## Episode End
+    As `ManualAssembly-v0`; the `episode` summary's `kt` is Kendall's tau between the chosen
+    order and the manual's.
+
+    ## Arguments
+    As `ManualAssembly-v0`.
+
+    ## Version History
+    * v0: Initial version.
+    """
+
+    chooses_part = True
+
+    def _select_part(self, action: np.ndarray) -> int:
+        n = self.assembly.n_parts
+        scores = np.asarray(action[A.POSE_DIMS : A.POSE_DIMS + n], dtype=np.float64)
+        scores = np.where(self._placed, -np.inf, scores)
+        return int(np.argmax(scores))
