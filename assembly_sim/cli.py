@@ -100,7 +100,65 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = [_add_generate, _add_convert, _add_render]
+def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate", help="geometric metrics and physics judgement of predicted assemblies")
+    p.add_argument("dataset", help="dataset folder")
+    p.add_argument("--predictions", required=True,
+                   help="predictions JSON file, 'gt' (ground truth) or 'noisy:SIGMA' (noisy ground truth)")
+    p.add_argument("--out", required=True, help="output folder (a rerun with the same inputs resumes)")
+    p.add_argument("--physics", action=argparse.BooleanOptionalAction, default=True,
+                   help="judge interpenetration and stability (default: on)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
+    p.add_argument("--settle-seconds", type=float, default=2.0, help="simulated settling time (default 2.0)")
+    p.add_argument("--seed", type=int, default=0, help="seeds the noise of --predictions noisy:SIGMA")
+    p.add_argument("--mode", choices=["manual_pa", "image_pa"], default="manual_pa",
+                   help="metric convention (image_pa: Image-PA's unsquared, averaged part distance)")
+    p.add_argument("--threshold", type=float, default=0.01, help="part-accuracy distance threshold")
+    p.add_argument("--overwrite", action="store_true", help="discard earlier results in --out")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.evaluation import pipeline
+    from assembly_sim.evaluation.predictions import open_source
+
+    dataset = load_dataset(args.dataset)
+    source = open_source(args.predictions, seed=args.seed)
+    options = pipeline.EvalOptions(args.physics, args.settle_seconds, args.mode, args.threshold)
+    summary = pipeline.run_evaluation(
+        dataset, source, args.out, options, workers=args.workers, ray_address=args.ray,
+        overwrite=args.overwrite, progress=not args.no_progress,
+    )
+    print(pipeline.format_summary(summary))
+    print(f"results: {args.out} ({summary['n_evaluated']} evaluated, {summary['n_skipped']} without a "
+          f"prediction, {len(summary['failed'])} failed)")
+    return 1 if summary["failed"] else 0
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="HTML physical-plausibility report of an evaluation folder")
+    p.add_argument("dir", help="output folder of 'assembly-sim evaluate'")
+    p.add_argument("--dataset", default=None, help="dataset folder (default: the one recorded in run.json)")
+    p.add_argument("--max-assemblies", type=int, default=12,
+                   help="pictures for at most this many assemblies, worst first (default 12)")
+    p.add_argument("--no-pictures", action="store_true", help="skip the per-assembly pictures")
+    p.set_defaults(func=_cmd_report)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from assembly_sim.report.html import write_report
+
+    path = write_report(args.dir, dataset=args.dataset, max_assemblies=args.max_assemblies,
+                        pictures=not args.no_pictures)
+    print(f"report: {path}")
+    return 0
+
+
+COMMANDS = [_add_generate, _add_convert, _add_render, _add_evaluate, _add_report]
 
 
 def build_parser() -> argparse.ArgumentParser:
