@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from assembly_sim import pose as P
 from assembly_sim.cli import main
 from assembly_sim.datasets.folder import index_entry, load_dataset, save_assembly, write_index
 from assembly_sim.errors import UserError
@@ -428,6 +427,43 @@ def test_evaluate_assembly_rejects_nothing_silently(ds):
     bad = Prediction(np.concatenate([asm.poses, asm.poses[:1]]), None)
     with pytest.raises(ValueError, match="expected 2 poses"):
         pipeline.evaluate_assembly(asm, bad, NO_PHYSICS)
-    rec = pipeline.evaluate_assembly(asm, Prediction(asm.poses, None), NO_PHYSICS)
-    assert rec["geometry"]["kt"] is None
-    assert P.validate_poses(asm.poses) is None
+    rec, details = pipeline.evaluate_assembly(asm, Prediction(asm.poses, None), NO_PHYSICS)
+    assert rec["geometry"]["kt"] is None and details is None
+
+
+def judge_with_extras(assembly, poses, settle_seconds):
+    out = fake_judge(assembly, poses, settle_seconds)
+    out["final_poses_free"] = np.asarray(poses)  # numpy in, JSON lists out
+    out["exploded"] = np.bool_(False)
+    out["max_rotation_deg"] = float("nan")  # JSON has no NaN: stored as null
+    return out
+
+
+def test_judge_extras_go_to_details_and_p_keeps_the_design_keys(ds, tmp_path):
+    out = tmp_path / "out"
+    pipeline.run_evaluation(ds, NoisySource(0.01), out, FAKE_PHYSICS, judge=judge_with_extras, progress=False)
+    recs = read_records(out)
+    details = pipeline.read_details(out)
+    assert set(details) == set(recs)
+    for k, r in recs.items():
+        for which in ("prediction", "ground_truth"):
+            assert tuple(r["physics"][which]) == pipeline.P_KEYS
+            assert r["physics"][which]["max_rotation_deg"] is None
+            assert set(details[k][which]) == {"final_poses_free", "exploded"}
+        assert_close(details[k]["ground_truth"]["final_poses_free"], ds.get(k).poses, rtol=0, atol=0)
+
+
+def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
+    pytest.importorskip("assembly_sim.physics.judge")
+    monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)
+    asm = ds.get("stack2")
+    lifted = asm.poses.copy()
+    lifted[1, 2] -= 0.05  # push the top cube 5 cm into the bottom one
+    rec, details = pipeline.evaluate_assembly(
+        asm, Prediction(lifted, None), pipeline.EvalOptions(settle_seconds=0.5)
+    )
+    pred, gt = rec["physics"]["prediction"], rec["physics"]["ground_truth"]
+    assert gt["interpenetrating_pairs"] == [] and gt["welded_stable"] and gt["free_stable"]
+    assert pred["interpenetrating_pairs"] == [[0, 1]] and pred["max_penetration_depth"] > 0.03
+    assert len(details["prediction"]["final_poses_free"]) == 2

@@ -8,6 +8,9 @@ Output folder (DESIGN "File contracts")::
       summary.json    means per category and overall (booleans' means are rates)
       summary.csv     the same table, one row per category and one "overall" row
       results.csv     one row per assembly (flat columns)
+      details.jsonl   per assembly, what the physics judge returns beyond P (start and settled
+                      poses, welded figures, contact edges, ...) for the report; appended just
+                      before the record, so every record has its details
       predictions.json  a copy of the predictions file (file sources only; the report reads it)
 
 Record: ``{"id", "category", "n_parts", "geometry": {"scd", "pa", "sr", "kt", "part_cd"},
@@ -60,10 +63,12 @@ from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, aggregate, assem
 
 RUN_VERSION = 1
 RESULTS = "results.jsonl"
+DETAILS = "details.jsonl"
 SUMMARY = "summary.json"
 RUN = "run.json"
 OUTPUTS = (
     RESULTS,
+    DETAILS,
     SUMMARY,
     RUN,
     "summary.csv",
@@ -71,6 +76,21 @@ OUTPUTS = (
     "predictions.json",
     "report.html",
     "report.json",
+)
+
+# The physics record P of DESIGN "File contracts", in its order.
+P_KEYS = (
+    "max_penetration_depth",
+    "max_overlap_fraction",
+    "interpenetrating_pairs",
+    "connected",
+    "rooted",
+    "welded_stable",
+    "free_stable",
+    "max_displacement",
+    "mean_displacement",
+    "max_rotation_deg",
+    "displaced_parts",
 )
 
 # Physics figures of a P record that summary.json averages (booleans average to rates).
@@ -102,19 +122,24 @@ class EvalOptions:
 # ---------------------------------------------------------------- one assembly
 
 _HULL_CACHE: Any = None
+_SCENE: Any = None
 
 
 def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float) -> dict:
-    """The physics P record of ``poses`` via :func:`assembly_sim.physics.judge.judge_assembly`.
+    """The physics record of ``poses`` via :func:`assembly_sim.physics.judge.judge_assembly`.
 
-    One hull cache per process, created on first use, so a worker decomposes each part once.
+    One hull cache and one PyBullet scene per process, created on first use, so a worker
+    decomposes each part once and connects to PyBullet once.
     """
-    global _HULL_CACHE
-    from assembly_sim.physics import judge as physics
+    global _HULL_CACHE, _SCENE
+    from assembly_sim.physics.collision import HullCache
+    from assembly_sim.physics.judge import judge_assembly
+    from assembly_sim.physics.scene import PhysicsScene
 
     if _HULL_CACHE is None:
-        _HULL_CACHE = physics.HullCache()
-    return physics.judge_assembly(assembly, poses, cache=_HULL_CACHE, settle_seconds=settle_seconds)
+        _HULL_CACHE = HullCache()
+        _SCENE = PhysicsScene(_HULL_CACHE.obj_dir)
+    return judge_assembly(assembly, poses, cache=_HULL_CACHE, settle_seconds=settle_seconds, scene=_SCENE)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -140,32 +165,42 @@ def _jsonable(obj: Any) -> Any:
 
 def evaluate_assembly(
     assembly: Assembly, prediction: Prediction, options: EvalOptions, judge: Judge | None = None
-) -> dict[str, Any]:
-    """The results record of one assembly: geometry of the prediction, physics of it and of the GT."""
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Evaluate one assembly: geometry of the prediction, physics of it and of the ground truth.
+
+    Returns:
+        ``(record, details)``: the results record (P restricted to the DESIGN keys) and the
+        judge's other outputs ``{"id", "prediction": {...}, "ground_truth": {...}}`` (None
+        without physics).
+    """
     geometry = assembly_metrics(
         assembly, prediction.poses, prediction.order, mode=options.mode, threshold=options.threshold
     )
-    physics = None
+    physics = details = None
     if options.physics:
         judge = judge or physics_judge
-        physics = {
-            "prediction": judge(assembly, prediction.poses, options.settle_seconds),
-            "ground_truth": judge(assembly, assembly.poses, options.settle_seconds),
+        full = {
+            "prediction": _jsonable(judge(assembly, prediction.poses, options.settle_seconds)),
+            "ground_truth": _jsonable(judge(assembly, assembly.poses, options.settle_seconds)),
         }
-    return _jsonable(
-        {
+        physics = {w: {k: p.get(k) for k in P_KEYS} for w, p in full.items()}
+        details = {
             "id": assembly.id,
-            "category": assembly.category,
-            "n_parts": assembly.n_parts,
-            "geometry": geometry,
-            "physics": physics,
+            **{w: {k: v for k, v in p.items() if k not in P_KEYS} for w, p in full.items()},
         }
-    )
+    record = {
+        "id": assembly.id,
+        "category": assembly.category,
+        "n_parts": assembly.n_parts,
+        "geometry": geometry,
+        "physics": physics,
+    }
+    return _jsonable(record), details
 
 
 def _task(
     assembly: Assembly, prediction: Prediction, options: EvalOptions, judge: Judge | None
-) -> tuple[str, dict | None, str | None]:
+) -> tuple[str, tuple | None, str | None]:
     """Worker entry point: never raises, so one bad assembly cannot take the pool down."""
     try:
         return assembly.id, evaluate_assembly(assembly, prediction, options, judge), None
@@ -515,6 +550,7 @@ def run_evaluation(
             atomic_io.write_bytes(copy, source.path.read_bytes())
     results_path = out / RESULTS
     records = _load_existing(results_path)
+    _load_existing(out / DETAILS)  # drops a truncated last line before more is appended
     done = {r["id"] for r in records}
     wanted = source.ids()
     todo = [k for k in dataset.ids if (wanted is None or k in wanted) and k not in done]
@@ -543,11 +579,14 @@ def run_evaluation(
     else:
         results = _run_serial(jobs(), judge)
     try:
-        for asm_id, rec, err in results:
+        for asm_id, result, err in results:
             if err is not None:
                 failed[asm_id] = err
                 log(f"{asm_id}: failed: {err}")
             else:
+                rec, details = result
+                if details is not None:
+                    atomic_io.append_jsonl(out / DETAILS, details)
                 atomic_io.append_jsonl(results_path, rec)
                 records.append(rec)
             bar.update(1)
@@ -588,3 +627,8 @@ def _write_summary(
 def default_workers() -> int:
     """A sensible ``--workers`` default: the CPUs this process may use."""
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def read_details(out_dir: str | Path) -> dict[str, dict]:
+    """The ``details.jsonl`` entries of an output folder by id (a rerun's later entry wins)."""
+    return {d["id"]: d for d in atomic_io.read_jsonl(Path(out_dir) / DETAILS)}
