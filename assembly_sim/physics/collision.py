@@ -1,0 +1,314 @@
+"""Collision geometry: CoACD convex decomposition with a content-addressed on-disk cache.
+
+- :func:`decompose_mesh` / :func:`decompose_meshes`: a part mesh -> convex hulls. A mesh that is
+  already convex (watertight, volume within 0.1 % of its convex hull's) skips CoACD and is its own
+  hull; otherwise CoACD runs in a subprocess with a timeout (it can abort the process on a bad
+  mesh). A failure falls back to the mesh's convex hull with a warning, never an exception.
+- :class:`HullCache`: hulls cached on disk under a key that hashes (mesh vertex and face bytes,
+  CoACD parameters, cache format version). Entries are ``.npz`` (no pickle) written atomically,
+  so worker processes can fill one cache at once; a corrupt or truncated entry (unreadable,
+  wrong key, checksum mismatch) is recomputed. Next to each entry the cache writes the OBJ
+  PyBullet loads (one ``o`` group per hull).
+
+Every hull is ``(V (k, 3) float64, F (m, 3) int64)`` in the part's canonical frame, faces wound
+outwards.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import warnings
+from collections import OrderedDict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import trimesh
+
+from assembly_sim import atomic_io
+from assembly_sim.physics.shape import Hull, clean_hull, hulls_key, obj_text
+
+if TYPE_CHECKING:
+    from assembly_sim.assembly import Assembly, Part
+
+CACHE_VERSION = 1
+# Fixed seed: CoACD is deterministic for a given seed, so the cache is reproducible.
+COACD_PARAMS: dict[str, Any] = {
+    "threshold": 0.05,
+    "max_convex_hull": -1,
+    "preprocess_mode": "auto",
+    "resolution": 2000,
+    "mcts_nodes": 20,
+    "mcts_iterations": 150,
+    "mcts_max_depth": 3,
+    "merge": True,
+    "seed": 0,
+}
+DEFAULT_TIMEOUT = 120.0
+CONVEX_TOLERANCE = 1e-3
+_MEMORY_SIZE = 4096
+
+
+def default_cache_root() -> Path:
+    """``$ASSEMBLY_SIM_CACHE`` if set, else ``~/.cache/assembly-sim/coacd``."""
+    env = os.environ.get("ASSEMBLY_SIM_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "assembly-sim" / "coacd"
+
+
+def convex_hull_of(vertices: np.ndarray) -> Hull:
+    """Convex hull of a point set ``(V, 3)``; a flat set is thickened by 1e-4 so it has volume."""
+    hull = clean_hull(vertices)
+    if hull is not None:
+        return hull
+    pts = np.asarray(vertices, dtype=np.float64)
+    centred = pts - pts.mean(axis=0)
+    normal = np.linalg.svd(centred, full_matrices=False)[2][-1]
+    hull = clean_hull(np.concatenate([pts + 1e-4 * normal, pts - 1e-4 * normal]))
+    if hull is None:
+        raise ValueError("mesh has no extent: cannot build a collision hull")
+    return hull
+
+
+def is_convex(vertices: np.ndarray, faces: np.ndarray, tol: float = CONVEX_TOLERANCE) -> bool:
+    """True when a closed mesh's volume equals its convex hull's within ``tol`` (relative)."""
+    mesh = trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
+    if not (mesh.is_watertight and mesh.is_winding_consistent):
+        return False
+    hull = clean_hull(mesh.vertices)
+    if hull is None:
+        return False
+    hull_volume = trimesh.Trimesh(*hull, process=False).volume
+    return abs(abs(mesh.volume) - hull_volume) <= tol * hull_volume
+
+
+def _run_coacd_subprocess(
+    meshes: list[tuple[np.ndarray, np.ndarray]], params: dict[str, Any], timeout: float
+) -> list[list[Hull] | None]:
+    """CoACD on each mesh in one isolated subprocess; None for each mesh it did not finish."""
+    results: list[list[Hull] | None] = [None] * len(meshes)
+    with tempfile.TemporaryDirectory(prefix="assembly-sim-coacd-") as tmp:
+        src = Path(tmp) / "in.npz"
+        arrays: dict[str, np.ndarray] = {"count": np.array(len(meshes))}
+        for k, (v, f) in enumerate(meshes):
+            arrays[f"v{k}"] = np.asarray(v, dtype=np.float64)
+            arrays[f"f{k}"] = np.asarray(f, dtype=np.int64)
+        atomic_io.save_npz(src, **arrays)
+        cmd = [sys.executable, "-m", "assembly_sim.physics._coacd_worker", str(src), tmp, json.dumps(params)]
+        try:
+            subprocess.run(cmd, timeout=timeout, capture_output=True, check=False)
+        except subprocess.TimeoutExpired:
+            pass  # whatever finished before the timeout is kept
+        for k in range(len(meshes)):
+            out = Path(tmp) / f"{k}.npz"
+            if not out.exists():
+                continue
+            try:
+                with np.load(out, allow_pickle=False) as data:
+                    raw = [(data[f"v{h}"], data[f"f{h}"]) for h in range(int(data["count"]))]
+            except (OSError, ValueError, KeyError, EOFError):
+                continue
+            hulls = [c for c in (clean_hull(v) for v, _ in raw) if c is not None]
+            results[k] = hulls or None
+    return results
+
+
+def decompose_meshes(
+    meshes: list[tuple[np.ndarray, np.ndarray]],
+    params: dict[str, Any] | None = None,
+    timeout: float = DEFAULT_TIMEOUT,
+) -> list[tuple[list[Hull], str]]:
+    """Convex decomposition of several meshes, each ``(V (n, 3), F (m, 3))``.
+
+    Convex meshes are their own hull. The others go to CoACD together in one subprocess
+    (``timeout`` seconds per mesh); if that subprocess dies, each unfinished mesh is retried
+    alone so one bad mesh cannot cost the others; a mesh CoACD still fails on gets its convex
+    hull and a warning.
+
+    Returns:
+        per mesh ``(hulls, method)``, method one of ``"convex"``, ``"coacd"``, ``"fallback"``.
+    """
+    params = {**COACD_PARAMS, **(params or {})}
+    out: list[tuple[list[Hull], str] | None] = [None] * len(meshes)
+    todo = []
+    for k, (v, f) in enumerate(meshes):
+        if is_convex(v, f):
+            out[k] = ([convex_hull_of(v)], "convex")
+        else:
+            todo.append(k)
+    if todo:
+        got = _run_coacd_subprocess([meshes[k] for k in todo], params, timeout * len(todo))
+        if len(todo) > 1:
+            for i, k in enumerate(todo):
+                if got[i] is None:
+                    got[i] = _run_coacd_subprocess([meshes[k]], params, timeout)[0]
+        for i, k in enumerate(todo):
+            hulls = got[i]
+            if hulls is None:
+                warnings.warn(
+                    f"CoACD failed on a mesh ({len(meshes[k][1])} faces); using its convex hull",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                out[k] = ([convex_hull_of(meshes[k][0])], "fallback")
+            else:
+                out[k] = (hulls, "coacd")
+    return [o for o in out if o is not None]
+
+
+def decompose_mesh(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    params: dict[str, Any] | None = None,
+    timeout: float = DEFAULT_TIMEOUT,
+) -> list[Hull]:
+    """Convex hulls of one mesh ``(V (n, 3), F (m, 3))`` (see :func:`decompose_meshes`)."""
+    return decompose_meshes([(vertices, faces)], params, timeout)[0][0]
+
+
+def _hull_checksum(hulls: list[Hull]) -> str:
+    return hulls_key(hulls)
+
+
+class HullCache:
+    """Convex hulls per part mesh, cached on disk and in memory.
+
+    Args:
+        root: cache folder (default :func:`default_cache_root`). Created on first write; when it
+            cannot be written the hulls are still returned (with a warning) and kept in memory.
+        params: CoACD parameters overriding :data:`COACD_PARAMS` (they are part of the key).
+        timeout: seconds CoACD may spend on one mesh.
+    """
+
+    def __init__(
+        self,
+        root: str | Path | None = None,
+        params: dict[str, Any] | None = None,
+        timeout: float = DEFAULT_TIMEOUT,
+    ) -> None:
+        self.root = Path(root) if root is not None else default_cache_root()
+        self.params = {**COACD_PARAMS, **(params or {})}
+        self.timeout = float(timeout)
+        self.hits = 0
+        self.misses = 0
+        self._memory: OrderedDict[str, list[Hull]] = OrderedDict()
+        self._write_warned = False
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_memory"] = OrderedDict()  # workers refill from disk; keeps pickles small
+        return state
+
+    @property
+    def obj_dir(self) -> Path:
+        """Folder of the OBJ files PyBullet loads."""
+        return self.root / "obj"
+
+    def key(self, vertices: np.ndarray, faces: np.ndarray) -> str:
+        """Cache key: hash of (vertex and face bytes, CoACD parameters, cache format version)."""
+        v = np.ascontiguousarray(vertices, dtype=np.float64)
+        f = np.ascontiguousarray(faces, dtype=np.int64)
+        h = hashlib.sha256()
+        h.update(f"assembly-sim-hulls-v{CACHE_VERSION}".encode())
+        h.update(json.dumps(self.params, sort_keys=True).encode())
+        h.update(np.array(v.shape + f.shape, dtype=np.int64).tobytes())
+        h.update(v.tobytes())
+        h.update(f.tobytes())
+        return h.hexdigest()
+
+    def entry_path(self, key: str) -> Path:
+        """Where the entry of ``key`` lives on disk."""
+        return self.root / key[:2] / f"{key}.npz"
+
+    def _load(self, key: str) -> list[Hull] | None:
+        path = self.entry_path(key)
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if int(data["version"]) != CACHE_VERSION or str(data["key"]) != key:
+                    return None
+                hulls = [
+                    (np.asarray(data[f"v{h}"], np.float64), np.asarray(data[f"f{h}"], np.int64))
+                    for h in range(int(data["count"]))
+                ]
+                if not hulls or str(data["checksum"]) != _hull_checksum(hulls):
+                    return None
+        except Exception:  # any damage (truncated zip, bad header, missing array) means recompute
+            return None
+        return hulls
+
+    def _store(self, key: str, hulls: list[Hull], method: str) -> None:
+        arrays: dict[str, np.ndarray] = {
+            "version": np.array(CACHE_VERSION),
+            "key": np.array(key),
+            "method": np.array(method),
+            "count": np.array(len(hulls)),
+            "checksum": np.array(_hull_checksum(hulls)),
+        }
+        for h, (v, f) in enumerate(hulls):
+            arrays[f"v{h}"] = v
+            arrays[f"f{h}"] = f
+        try:
+            atomic_io.save_npz(self.entry_path(key), **arrays)
+            obj = self.obj_dir / f"{hulls_key(hulls)}.obj"
+            if not obj.is_file():
+                atomic_io.write_text(obj, obj_text(hulls))
+        except OSError as err:
+            if not self._write_warned:
+                warnings.warn(f"{self.root}: cannot write the hull cache ({err}); keeping hulls in memory",
+                              RuntimeWarning, stacklevel=3)
+                self._write_warned = True
+
+    def _remember(self, key: str, hulls: list[Hull]) -> None:
+        self._memory[key] = hulls
+        if len(self._memory) > _MEMORY_SIZE:
+            self._memory.popitem(last=False)
+
+    def lookup(self, key: str) -> list[Hull] | None:
+        """Hulls cached under ``key`` (memory, then disk), or None; never runs CoACD."""
+        hulls = self._memory.get(key)
+        if hulls is None:
+            hulls = self._load(key)
+            if hulls is not None:
+                self._remember(key, hulls)
+        return hulls
+
+    def meshes_hulls(self, meshes: list[tuple[np.ndarray, np.ndarray]]) -> list[list[Hull]]:
+        """Hulls of several meshes; identical meshes are decomposed once, misses in one batch."""
+        keys = [self.key(v, f) for v, f in meshes]
+        found: dict[str, list[Hull]] = {}
+        missing: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for key, mesh in zip(keys, meshes, strict=True):
+            if key in found or key in missing:
+                continue
+            hulls = self.lookup(key)
+            if hulls is None:
+                missing[key] = mesh
+            else:
+                found[key] = hulls
+                self.hits += 1
+        if missing:
+            self.misses += len(missing)
+            results = decompose_meshes(list(missing.values()), self.params, self.timeout)
+            for key, (hulls, method) in zip(missing, results, strict=True):
+                self._store(key, hulls, method)
+                self._remember(key, hulls)
+                found[key] = hulls
+        return [found[k] for k in keys]
+
+    def mesh_hulls(self, vertices: np.ndarray, faces: np.ndarray) -> list[Hull]:
+        """Convex hulls of one mesh ``(V (n, 3), F (m, 3))``, from the cache when possible."""
+        return self.meshes_hulls([(vertices, faces)])[0]
+
+    def part_hulls(self, part: Part) -> list[Hull]:
+        """Convex hulls of ``part`` in its canonical frame."""
+        return self.mesh_hulls(part.vertices, part.faces)
+
+    def assembly_hulls(self, assembly: Assembly) -> list[list[Hull]]:
+        """Per part convex hulls; identical part geometry is decomposed once."""
+        return self.meshes_hulls([(p.vertices, p.faces) for p in assembly.parts])

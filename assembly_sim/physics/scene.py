@@ -1,0 +1,233 @@
+"""A PyBullet world of rigid parts, rebuilt from cached hull OBJs.
+
+:class:`PhysicsScene` owns one PyBullet DIRECT client (connected lazily, per process, so a scene
+can be pickled into a worker process) and builds a world: the ground plane z = 0 and one rigid
+body per group of parts. A group of several parts (a welded component) is one compound body whose
+children are the parts' hull OBJs at their relative poses: exact, unlike fixed constraints, which
+drift. Rebuilding (``resetSimulation`` + bodies from files PyBullet has cached) is deterministic
+and costs about a millisecond per body, where ``restoreState`` mid-contact is not deterministic.
+
+Body set-up (DESIGN "Physics validation"):
+
+- gravity 9.81, time step 1/240 s;
+- bodies are PyBullet multibodies with a floating base, not maximal-coordinate rigid bodies:
+  for those ``changeDynamics(collisionMargin=...)`` reaches only the top-level shape, so the
+  hulls of a multi-hull part (or of a posed child) keep Bullet's 1 mm margin (measured: a
+  two-hull box then rests 1 mm too high), and setting their inertia zeroes their mass;
+- mass and inertia from the hull volumes at 600 kg/m^3 (not PyBullet's bounding-box guess):
+  each body's frame is placed at its centre of mass with its axes along the principal axes of
+  inertia, so the inertial frame is the body frame and ``localInertiaDiagonal`` is exact;
+- friction 0.6: Bullet multiplies the two bodies' coefficients, so every body and the ground get
+  sqrt(0.6) and every contact, part-part or part-ground, has 0.6;
+- collision margin 1e-4 per hull (Bullet's default of about 1 mm inflates convex hulls, so stacks
+  stand visibly too tall), restitution 0, sleeping disabled (so results do not depend on
+  Bullet's deactivation timer).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+
+from assembly_sim import pose as P
+from assembly_sim.physics.shape import PartShape
+
+GRAVITY = 9.81
+TIME_STEP = 1.0 / 240.0
+FRICTION = 0.6
+COLLISION_MARGIN = 1e-4
+
+
+def default_obj_dir() -> Path:
+    """Where OBJs for hulls not coming from a :class:`~assembly_sim.physics.collision.HullCache` go."""
+    from assembly_sim.physics.collision import default_cache_root
+
+    return default_cache_root() / "obj"
+
+
+@dataclass
+class Body:
+    """One rigid body of a built world.
+
+    Attributes:
+        uid: PyBullet body id.
+        parts: the part indices it carries.
+        rel: ``(len(parts), 7)`` pose of each part in the body frame.
+        mass: kg.
+    """
+
+    uid: int
+    parts: list[int]
+    rel: np.ndarray
+    mass: float
+
+
+def group_inertia(
+    shapes: list[PartShape], poses: np.ndarray, parts: list[int]
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Mass, world centre of mass ``(3,)``, principal axes ``(3, 3)`` (columns, det +1) and principal
+    moments ``(3,)`` of the parts ``parts`` posed by ``poses`` ``(N, 7)`` as one rigid body."""
+    masses = np.array([shapes[k].mass for k in parts])
+    rots = P.quat_to_matrix(poses[parts, 3:])
+    coms = np.einsum("kij,kj->ki", rots, np.array([shapes[k].com for k in parts])) + poses[parts, :3]
+    mass = float(masses.sum())
+    com = (masses[:, None] * coms).sum(axis=0) / mass
+    inertia = np.zeros((3, 3))
+    for m, r, c, k in zip(masses, rots, coms, parts, strict=True):
+        d = c - com
+        inertia += r @ shapes[k].inertia @ r.T + m * (d @ d * np.eye(3) - np.outer(d, d))
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] = -axes[:, 2]
+    return mass, com, axes, np.maximum(moments, 1e-12)
+
+
+class PhysicsScene:
+    """Owns a PyBullet DIRECT client and builds worlds of parts in it.
+
+    Args:
+        obj_dir: folder holding the hulls' OBJ files (written there on demand).
+        client: an existing PyBullet client id to reuse (not disconnected by :meth:`close`);
+            default: connect a DIRECT client of its own on first use in each process.
+    """
+
+    def __init__(self, obj_dir: str | Path | None = None, client: int | None = None) -> None:
+        self.obj_dir = Path(obj_dir) if obj_dir is not None else default_obj_dir()
+        self._client = client
+        self._owned = client is None
+        self._pid = os.getpid() if client is not None else None
+        self.bodies: list[Body] = []
+        self.n_parts = 0
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"obj_dir": self.obj_dir}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["obj_dir"])  # a client id means nothing in another process
+
+    @property
+    def client(self) -> int:
+        """The PyBullet client id, connecting on first use in this process."""
+        if self._client is None or self._pid != os.getpid():
+            self._client = pb.connect(pb.DIRECT)
+            self._owned = True
+            self._pid = os.getpid()
+            self.bodies = []
+        return self._client
+
+    def close(self) -> None:
+        """Disconnect the client if this scene created it."""
+        if self._client is not None and self._owned and self._pid == os.getpid():
+            try:
+                pb.disconnect(physicsClientId=self._client)
+            except pb.error:
+                pass
+        self._client = None
+        self.bodies = []
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def reset(self) -> None:
+        """Empty the world and add the ground plane."""
+        c = self.client
+        pb.resetSimulation(physicsClientId=c)
+        pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
+        pb.setTimeStep(TIME_STEP, physicsClientId=c)
+        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1], physicsClientId=c)
+        ground = pb.createMultiBody(0.0, plane, physicsClientId=c)
+        pb.changeDynamics(ground, -1, lateralFriction=math.sqrt(FRICTION), restitution=0.0, physicsClientId=c)
+        self.bodies = []
+
+    def build(self, shapes: list[PartShape], poses: np.ndarray, groups: list[list[int]]) -> list[Body]:
+        """Rebuild the world: the ground plus one rigid body per group of parts.
+
+        Args:
+            shapes: per part collision shape (every part, even those left out).
+            poses: ``(N, 7)`` world poses of the parts.
+            groups: disjoint lists of part indices; each becomes one body. Parts in no group
+                are left out of the world.
+        """
+        poses = np.asarray(poses, dtype=np.float64)
+        self.reset()
+        self.n_parts = len(shapes)
+        c = self.client
+        for parts in groups:
+            mass, com, axes, moments = group_inertia(shapes, poses, parts)
+            frame = np.concatenate([com, P.matrix_to_quat(axes)])
+            rel = P.compose(P.inverse(frame)[None], poses[parts])
+            files = [str(shapes[k].obj_path(self.obj_dir)) for k in parts]
+            positions = rel[:, :3].tolist()
+            orientations = P.wxyz_to_xyzw(rel[:, 3:]).tolist()
+            if len(parts) == 1:
+                shape = pb.createCollisionShape(
+                    pb.GEOM_MESH, fileName=files[0], collisionFramePosition=positions[0],
+                    collisionFrameOrientation=orientations[0], physicsClientId=c,
+                )
+            else:
+                shape = pb.createCollisionShapeArray(
+                    [pb.GEOM_MESH] * len(parts), fileNames=files, collisionFramePositions=positions,
+                    collisionFrameOrientations=orientations, physicsClientId=c,
+                )
+            if shape < 0:
+                raise RuntimeError(f"PyBullet could not load the collision shape of parts {parts}")
+            uid = pb.createMultiBody(
+                mass, shape, basePosition=frame[:3].tolist(),
+                baseOrientation=P.wxyz_to_xyzw(frame[3:]).tolist(), useMaximalCoordinates=False,
+                physicsClientId=c,
+            )
+            pb.changeDynamics(
+                uid, -1, mass=mass, localInertiaDiagonal=moments.tolist(),
+                lateralFriction=math.sqrt(FRICTION), restitution=0.0, collisionMargin=COLLISION_MARGIN,
+                activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c,
+            )
+            self.bodies.append(Body(uid, list(parts), rel, mass))
+        return self.bodies
+
+    def step(self, count: int = 1) -> None:
+        """Advance the simulation by ``count`` time steps."""
+        c = self.client
+        for _ in range(count):
+            pb.stepSimulation(physicsClientId=c)
+
+    def body_poses(self) -> np.ndarray:
+        """``(B, 7)`` world pose of each body frame (wxyz)."""
+        c = self.client
+        out = np.empty((len(self.bodies), 7))
+        for k, body in enumerate(self.bodies):
+            pos, orn = pb.getBasePositionAndOrientation(body.uid, physicsClientId=c)
+            out[k, :3] = pos
+            out[k, 3:] = P.xyzw_to_wxyz(np.asarray(orn))
+        return out
+
+    def body_speeds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(B,)`` linear speed (m/s) and ``(B,)`` angular speed (rad/s) of each body."""
+        c = self.client
+        lin = np.empty(len(self.bodies))
+        ang = np.empty(len(self.bodies))
+        for k, body in enumerate(self.bodies):
+            v, w = pb.getBaseVelocity(body.uid, physicsClientId=c)
+            lin[k] = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            ang[k] = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+        return lin, ang
+
+    def part_poses(self, body_poses: np.ndarray | None = None, base: np.ndarray | None = None) -> np.ndarray:
+        """``(N, 7)`` world pose of every part from the body poses ``(B, 7)`` (default: current).
+
+        Parts not in the world keep their pose from ``base`` ``(N, 7)`` (NaN when not given).
+        """
+        body_poses = self.body_poses() if body_poses is None else body_poses
+        out = np.full((self.n_parts, 7), np.nan) if base is None else np.array(base, dtype=np.float64)
+        for body, bp in zip(self.bodies, body_poses, strict=True):
+            out[body.parts] = P.compose(bp[None], body.rel)
+        return out
