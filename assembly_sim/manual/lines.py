@@ -18,12 +18,13 @@ Creases and self-occlusion depend on one part alone, so they are found once per 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from assembly_sim.camera import Camera
-from assembly_sim.manual.raster import Raster, rasterize
+from assembly_sim.manual.raster import Raster, cross, rasterize_meshes
 
 
 @dataclass(frozen=True)
@@ -78,52 +79,74 @@ def supersampled(camera: Camera, factor: int) -> Camera:
 def part_layer(
     vertices: np.ndarray, faces: np.ndarray, camera: Camera, style: LineStyle = DEFAULT_STYLE
 ) -> PartLayer:
-    """Rasterise one posed part and find its creases and self-occlusion contours.
+    """One posed part's :class:`PartLayer` (see :func:`part_layers`)."""
+    return part_layers([vertices], [faces], camera, style)[0]
+
+
+def part_layers(
+    vertices_list: Sequence[np.ndarray],
+    faces_list: Sequence[np.ndarray],
+    camera: Camera,
+    style: LineStyle = DEFAULT_STYLE,
+) -> list[PartLayer]:
+    """Rasterise posed parts (each on its own) and find each one's creases and contours.
 
     Args:
-        vertices: ``(V, 3)`` world-frame vertices of the posed part.
-        faces: ``(F, 3)`` triangles.
+        vertices_list: per part ``(V_i, 3)`` world-frame vertices.
+        faces_list: per part ``(F_i, 3)`` triangles.
         camera: the camera at the resolution to draw at (already supersampled).
     """
     ext = camera.extrinsic
-    vc = np.asarray(vertices, dtype=np.float64) @ ext[:3, :3].T + ext[:3, 3]
-    faces = np.asarray(faces, dtype=np.int64)
-    ras = rasterize(vc, faces, camera.intrinsic, camera.height, camera.width)
-    lines = np.zeros(ras.shape, dtype=bool)
-    if lines.size == 0:
-        return PartLayer(ras, lines)
-    tri = vc[faces]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    # The visible side of a face faces the camera (at the origin of the camera frame).
-    n[np.einsum("ij,ij->i", n, tri.sum(axis=1)) > 0] *= -1
-    covered = ras.covered
-    nrm = n[np.maximum(ras.face, 0)]
     k = camera.intrinsic
-    h, w = ras.shape
-    r0, c0 = ras.origin
-    ray_x = ((np.arange(c0, c0 + w) + 0.5 - k[0, 2]) / k[0, 0])[None, :]
-    ray_y = ((np.arange(r0, r0 + h) + 0.5 - k[1, 2]) / k[1, 1])[:, None]
-    z = np.where(covered, ras.depth, 0.0).astype(np.float64)
-    pts = np.stack([z * ray_x, z * ray_y, z], axis=-1)
+    cam_v = [np.asarray(v, dtype=np.float64) @ ext[:3, :3].T + ext[:3, 3] for v in vertices_list]
+    faces_list = [np.asarray(f, dtype=np.int64) for f in faces_list]
+    rasters = rasterize_meshes(cam_v, faces_list, k, camera.height, camera.width)
     cos_crease = np.cos(np.deg2rad(style.crease_deg))
-    footprint = style.gap_px / k[0, 0]
+    layers = []
+    for v, f, ras in zip(cam_v, faces_list, rasters, strict=True):
+        lines = np.zeros(ras.shape, dtype=bool)
+        if lines.size:
+            tri = v[f]
+            n = cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            # The visible side of a face faces the camera (at the origin of the camera frame).
+            n[np.einsum("ij,ij->i", n, tri.sum(axis=1)) > 0] *= -1
+            _mark_lines(lines, ras, n, k, cos_crease, style.gap_px)
+        layers.append(PartLayer(ras, lines))
+    return layers
+
+
+def _mark_lines(
+    lines: np.ndarray, ras: Raster, normals: np.ndarray, k: np.ndarray, cos_crease: float, gap_px: float
+) -> None:
+    """Set ``lines`` on both pixels of each neighbour pair split by a crease or a depth gap."""
+    r0, c0 = ras.origin
+    face, depth = ras.face, ras.depth
     for axis in (0, 1):
-        a = [slice(None), slice(None)]
-        b = [slice(None), slice(None)]
-        a[axis], b[axis] = slice(None, -1), slice(1, None)
-        a, b = tuple(a), tuple(b)
-        both = covered[a] & covered[b]
-        na, nb = nrm[a], nrm[b]
-        crease = np.einsum("...i,...i->...", na, nb) < cos_crease
-        d = pts[b] - pts[a]
+        a = (slice(None), slice(None, -1)) if axis == 1 else (slice(None, -1), slice(None))
+        b = (slice(None), slice(1, None)) if axis == 1 else (slice(1, None), slice(None))
+        fa, fb = face[a], face[b]
+        # Only neighbours on different faces can be separated by a line (a face is flat).
+        rows, cols = np.nonzero((fa >= 0) & (fb >= 0) & (fa != fb))
+        if rows.size == 0:
+            continue
+        rows_b, cols_b = rows + (axis == 0), cols + (axis == 1)
+        na, nb = normals[fa[rows, cols]], normals[fb[rows, cols]]
+        crease = np.einsum("ij,ij->i", na, nb) < cos_crease
+        pa = _points(depth[rows, cols], rows + r0, cols + c0, k)
+        pb = _points(depth[rows_b, cols_b], rows_b + r0, cols_b + c0, k)
+        d = pb - pa
         # Distance of each point from the other's face plane; a crease keeps one of them tiny.
-        gap = np.minimum(np.abs(np.einsum("...i,...i->...", na, d)),
-                         np.abs(np.einsum("...i,...i->...", nb, d)))
-        edge = both & (crease | (gap > footprint * np.minimum(z[a], z[b])))
-        lines[a] |= edge
-        lines[b] |= edge
-    return PartLayer(ras, lines)
+        gap = np.minimum(np.abs(np.einsum("ij,ij->i", na, d)), np.abs(np.einsum("ij,ij->i", nb, d)))
+        edge = crease | (gap > gap_px / k[0, 0] * np.minimum(pa[:, 2], pb[:, 2]))
+        lines[rows[edge], cols[edge]] = True
+        lines[rows_b[edge], cols_b[edge]] = True
+
+
+def _points(depth: np.ndarray, rows: np.ndarray, cols: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Camera-frame points ``(M, 3)`` seen at pixel centres ``(rows, cols)`` with depths ``(M,)``."""
+    z = depth.astype(np.float64)
+    return np.stack([z * (cols + 0.5 - k[0, 2]) / k[0, 0], z * (rows + 0.5 - k[1, 2]) / k[1, 1], z], axis=1)
 
 
 class Compositor:
@@ -184,19 +207,31 @@ def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     return out
 
 
+def _block_sum(mask: np.ndarray, factor: int) -> np.ndarray:
+    """``(H, W)`` count of set pixels in each ``factor x factor`` block of ``mask`` ``(H*f, W*f)``."""
+    m = mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8)
+    # Strided slice sums: far faster than reshape(...).sum(axis=(1, 3)) on these small blocks.
+    rows = m[0::factor].astype(np.uint16)
+    for a in range(1, factor):
+        rows += m[a::factor]
+    out = rows[:, 0::factor].copy()
+    for b in range(1, factor):
+        out += rows[:, b::factor]
+    return out
+
+
 def downsample_lines(lines: np.ndarray, factor: int) -> np.ndarray:
     """Box-filter a fine line mask ``(H*f, W*f)`` into a ``(H, W)`` uint8 drawing (255 = paper)."""
-    h, w = lines.shape[0] // factor, lines.shape[1] // factor
     if factor == 1:
         return np.where(lines, 0, 255).astype(np.uint8)
-    cover = lines.reshape(h, factor, w, factor).sum(axis=(1, 3), dtype=np.int32)
-    return (255 - (255 * cover + (factor * factor) // 2) // (factor * factor)).astype(np.uint8)
+    n = factor * factor
+    cover = _block_sum(lines, factor).astype(np.int32)
+    return (255 - (255 * cover + n // 2) // n).astype(np.uint8)
 
 
 def downsample_any(mask: np.ndarray, factor: int) -> np.ndarray:
     """``(H, W)`` bool: output pixels where any fine pixel of ``mask`` ``(H*f, W*f)`` is set."""
-    h, w = mask.shape[0] // factor, mask.shape[1] // factor
-    return mask.reshape(h, factor, w, factor).any(axis=(1, 3))
+    return _block_sum(mask, factor) > 0
 
 
 def downsample_ids(ids: np.ndarray, factor: int) -> np.ndarray:

@@ -36,7 +36,7 @@ from assembly_sim.manual.lines import (
     downsample_any,
     downsample_ids,
     downsample_lines,
-    part_layer,
+    part_layers,
     supersampled,
 )
 from assembly_sim.manual.render import image_size
@@ -259,12 +259,17 @@ def render_manual(
     images = np.empty((n, height, width), dtype=np.uint8)
     masks = np.empty((n, height, width), dtype=bool)
     part_masks = np.empty((n, height, width), dtype=np.int16)
+    last_step = {v: k for k, v in enumerate(step_views)}
     for k, v in enumerate(step_views):
         comp = comps[v]
+        if done[v] == 0:
+            # Rasterise, in one pass, every part this view will ever show.
+            need = [i for j in range(last_step[v] + 1) for i in step_parts[j]]
+            made = part_layers([world[i] for i in need], [assembly.parts[i].faces for i in need],
+                               fine[v], style)
+            layers.update({(v, i): layer for i, layer in zip(need, made, strict=True)})
         for j in range(done[v], k + 1):
             for i in step_parts[j]:
-                if (v, i) not in layers:
-                    layers[(v, i)] = part_layer(world[i], assembly.parts[i].faces, fine[v], style)
                 comp.add(layers[(v, i)], i)
         done[v] = k + 1
         images[k] = downsample_lines(comp.line_mask(style), s)

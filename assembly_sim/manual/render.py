@@ -21,7 +21,7 @@ from assembly_sim.manual.lines import (
     LineStyle,
     downsample_ids,
     downsample_lines,
-    part_layer,
+    part_layers,
     supersampled,
 )
 
@@ -90,8 +90,8 @@ def render_parts_ids(
     s = int(style.supersample)
     fine = supersampled(camera, s)
     comp = Compositor(fine.height, fine.width)
-    for i, (v, f) in enumerate(zip(vertices_list, faces_list, strict=True)):
-        comp.add(part_layer(v, f, fine, style), i)
+    for i, layer in enumerate(part_layers(vertices_list, faces_list, fine, style)):
+        comp.add(layer, i)
     return downsample_lines(comp.line_mask(style), s), downsample_ids(comp.ids, s)
 
 
