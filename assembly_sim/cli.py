@@ -158,7 +158,38 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = [_add_generate, _add_convert, _add_render, _add_evaluate, _add_report]
+def _add_decompose(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("decompose", help="prebuild the CoACD convex-hull cache of a dataset's parts")
+    p.add_argument("dataset", help="dataset folder")
+    p.add_argument("--workers", type=int, default=1, help="CoACD decompositions run at once (default 1)")
+    p.add_argument("--cache", default=None,
+                   help="cache folder (default $ASSEMBLY_SIM_CACHE or ~/.cache/assembly-sim/coacd)")
+    p.add_argument("--timeout", type=float, default=120.0,
+                   help="seconds CoACD may spend on one part before its convex hull is used (default 120)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_decompose)
+
+
+def _cmd_decompose(args: argparse.Namespace) -> int:
+    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.physics.collision import HullCache, decompose_dataset
+
+    if args.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if args.timeout <= 0:
+        raise UserError(f"--timeout must be positive, got {args.timeout}")
+    dataset = load_dataset(args.dataset)
+    cache = HullCache(args.cache, timeout=args.timeout)
+    s = decompose_dataset(dataset, cache, workers=args.workers, progress=not args.no_progress)
+    methods = ", ".join(f"{k} {v}" for k, v in sorted(s["methods"].items())) or "none"
+    print(f"cache: {cache.root} ({s['assemblies']} assemblies, {s['parts']} parts; distinct meshes: "
+          f"{s['hits']} cached, {s['misses']} decomposed: {methods})")
+    for assembly_id, err in s["failed"]:
+        print(f"failed: {assembly_id}: {err}", file=sys.stderr)
+    return 1 if s["failed"] else 0
+
+
+COMMANDS = [_add_generate, _add_convert, _add_render, _add_evaluate, _add_report, _add_decompose]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -22,8 +22,10 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import warnings
-from collections import OrderedDict
+from collections import Counter, OrderedDict
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -195,13 +197,20 @@ class HullCache:
         self.timeout = float(timeout)
         self.hits = 0
         self.misses = 0
+        self.methods: Counter[str] = Counter()
         self._memory: OrderedDict[str, list[Hull]] = OrderedDict()
+        self._lock = threading.Lock()
         self._write_warned = False
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_memory"] = OrderedDict()  # workers refill from disk; keeps pickles small
+        del state["_lock"]
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
 
     @property
     def obj_dir(self) -> Path:
@@ -265,13 +274,15 @@ class HullCache:
                 self._write_warned = True
 
     def _remember(self, key: str, hulls: list[Hull]) -> None:
-        self._memory[key] = hulls
-        if len(self._memory) > _MEMORY_SIZE:
-            self._memory.popitem(last=False)
+        with self._lock:
+            self._memory[key] = hulls
+            if len(self._memory) > _MEMORY_SIZE:
+                self._memory.popitem(last=False)
 
     def lookup(self, key: str) -> list[Hull] | None:
         """Hulls cached under ``key`` (memory, then disk), or None; never runs CoACD."""
-        hulls = self._memory.get(key)
+        with self._lock:
+            hulls = self._memory.get(key)
         if hulls is None:
             hulls = self._load(key)
             if hulls is not None:
@@ -291,13 +302,16 @@ class HullCache:
                 missing[key] = mesh
             else:
                 found[key] = hulls
-                self.hits += 1
-        if missing:
+        with self._lock:
+            self.hits += len(found)
             self.misses += len(missing)
+        if missing:
             results = decompose_meshes(list(missing.values()), self.params, self.timeout)
             for key, (hulls, method) in zip(missing, results, strict=True):
                 self._store(key, hulls, method)
                 self._remember(key, hulls)
+                with self._lock:
+                    self.methods[method] += 1
                 found[key] = hulls
         return [found[k] for k in keys]
 
@@ -312,3 +326,44 @@ class HullCache:
     def assembly_hulls(self, assembly: Assembly) -> list[list[Hull]]:
         """Per part convex hulls; identical part geometry is decomposed once."""
         return self.meshes_hulls([(p.vertices, p.faces) for p in assembly.parts])
+
+
+def decompose_dataset(
+    dataset: Any, cache: HullCache | None = None, workers: int = 1, progress: bool = True
+) -> dict[str, Any]:
+    """Fill ``cache`` with the hulls of every part of ``dataset`` (``len(ds)``, ``ds.ids``, ``ds[i]``).
+
+    CoACD already runs in subprocesses, so ``workers`` threads keep that many decompositions
+    going at once. An assembly that cannot be loaded is reported, not fatal.
+
+    Returns:
+        ``{"assemblies", "parts", "hits", "misses", "methods": {method: count}, "failed": [(id, error)]}``
+    """
+    from tqdm import tqdm
+
+    cache = cache if cache is not None else HullCache()
+    failed: list[tuple[str, str]] = []
+    parts = 0
+
+    def one(i: int) -> int:
+        return len(cache.assembly_hulls(dataset[i]))
+
+    ids = list(dataset.ids)
+    bar = tqdm(total=len(ids), desc="decompose", unit="assembly", disable=not progress)
+    with ThreadPoolExecutor(max_workers=max(1, int(workers))) as pool:
+        futures = {pool.submit(one, i): ids[i] for i in range(len(ids))}
+        for fut in as_completed(futures):
+            try:
+                parts += fut.result()
+            except Exception as err:  # a broken assembly is reported; the others still get cached
+                failed.append((futures[fut], str(err)))
+            bar.update(1)
+    bar.close()
+    return {
+        "assemblies": len(ids),
+        "parts": parts,
+        "hits": cache.hits,
+        "misses": cache.misses,
+        "methods": dict(cache.methods),
+        "failed": sorted(failed),
+    }
