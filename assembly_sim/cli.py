@@ -189,7 +189,62 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
     return 1 if s["failed"] else 0
 
 
-COMMANDS = [_add_generate, _add_convert, _add_render, _add_evaluate, _add_report, _add_decompose]
+def _add_rollout(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("rollout", help="run a reference agent in the Gymnasium assembly env")
+    p.add_argument("--agent", choices=["oracle", "random", "manual-pa"], default="oracle",
+                   help="which agent (default oracle)")
+    p.add_argument("--predictions", default=None,
+                   help="predictions JSON for --agent manual-pa (default: run --checkpoint on --dataset)")
+    p.add_argument("--checkpoint", default=None, help="model checkpoint for manual-pa without --predictions")
+    p.add_argument("--category", default="chair", help="procedural furniture: chair, table, storage or all")
+    p.add_argument("--dataset", default=None, help="dataset folder (instead of procedural furniture)")
+    p.add_argument("--episodes", type=int, default=5, help="number of episodes (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k (and procedural seed + k)")
+    p.add_argument("--choose-order", action="store_true",
+                   help="ManualAssemblyOrder-v0: the agent also picks which part each step places")
+    p.add_argument("--physics", action=argparse.BooleanOptionalAction, default=True,
+                   help="interpenetration and settling after each placement (default: on)")
+    p.add_argument("--reward", choices=["dense", "sparse"], default="dense",
+                   help="reward mode (default dense)")
+    p.add_argument("--settle-seconds", type=float, default=0.25, help="settling time per step (default 0.25)")
+    p.add_argument("--gif", default=None, help="write the first episode as an animated GIF")
+    p.add_argument("--json", default=None, help="also write the summary as JSON")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_rollout)
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from envs.rollout import check_source, format_summary, load_predictions, predict_with_model, rollout
+
+    if args.episodes < 1:
+        raise UserError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.settle_seconds < 0:
+        raise UserError(f"--settle-seconds must be >= 0, got {args.settle_seconds}")
+    check_source(args.category, args.dataset)
+    predictions = None
+    if args.agent == "manual-pa":
+        if args.predictions:
+            predictions = load_predictions(args.predictions)
+        elif args.dataset:
+            predictions = predict_with_model(args.dataset, args.checkpoint, progress=not args.no_progress)
+        else:
+            raise UserError("--agent manual-pa needs --predictions FILE, or --dataset DIR to run a model on")
+    summary = rollout(
+        args.agent, predictions, category=args.category, dataset=args.dataset, episodes=args.episodes,
+        seed=args.seed, choose_order=args.choose_order, physics=args.physics, reward_mode=args.reward,
+        settle_seconds=args.settle_seconds, gif=args.gif, progress=not args.no_progress,
+    )
+    print(format_summary(summary))
+    if args.json:
+        from assembly_sim import atomic_io
+
+        atomic_io.write_json(args.json, summary)
+    return 0
+
+
+COMMANDS = [
+    _add_generate, _add_convert, _add_render, _add_evaluate, _add_report, _add_decompose, _add_rollout,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

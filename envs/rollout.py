@@ -1,0 +1,196 @@
+"""Run a reference agent for a number of episodes and summarise them (the ``rollout`` command).
+
+Episodes are deterministic: episode ``k`` is source entry ``k`` (procedural furniture seed
+``seed + k``, or the dataset's ``k``-th assembly; with predictions, the ``k``-th assembly that has
+one), reset with seed ``seed + k``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import envs
+from envs.agents import make_agent, run_episode
+from envs.recording import episode_gif
+
+
+def rollout(
+    agent: str,
+    predictions: Mapping[str, Any] | None = None,
+    category: str = "chair",
+    dataset: str | None = None,
+    episodes: int = 5,
+    seed: int = 0,
+    choose_order: bool = False,
+    physics: bool = True,
+    reward_mode: str = "dense",
+    settle_seconds: float = 0.25,
+    gif: str | Path | None = None,
+    progress: bool = True,
+    max_parts: int = 20,
+) -> dict[str, Any]:
+    """Run ``episodes`` episodes of ``agent`` and return per-episode records and their means.
+
+    Args:
+        agent: ``"oracle"``, ``"random"`` or ``"manual-pa"`` (needs ``predictions``).
+        predictions: the predictions dict (``{"<id>": {"order", "poses"}}``) for ``manual-pa``.
+        category, dataset: the furniture source (a dataset folder takes precedence).
+        choose_order: use ``ManualAssemblyOrder-v0`` (the agent picks the parts' order).
+        gif: write the first episode as an animated GIF there.
+    Returns:
+        ``{"env_id", "agent", "episodes": [record, ...], "mean": {...}, "gif": path or None}``.
+    """
+    if episodes < 1:
+        raise ValueError("episodes must be >= 1")
+    env_id = envs.ORDER_CHOSEN_ID if choose_order else envs.ORDER_GIVEN_ID
+    source: dict[str, Any] = (
+        {"dataset": dataset} if dataset else {"category": category, "seeds": (seed, seed + episodes)}
+    )
+    env = gym.make(
+        env_id,
+        **source,
+        physics=physics,
+        reward_mode=reward_mode,
+        settle_seconds=settle_seconds,
+        max_parts=max_parts,
+        render_mode="rgb_array" if gif else None,
+    )
+    try:
+        pick = _episode_options(env.unwrapped.source, episodes, predictions if agent == "manual-pa" else None)
+        actor = make_agent(agent, predictions, seed=seed)
+        records, gif_path = [], None
+        for k, options in enumerate(tqdm(pick, desc=f"rollout {agent}", unit="ep", disable=not progress)):
+            result = run_episode(env, actor, seed=seed + k, options=options, record=bool(gif) and k == 0)
+            if gif and k == 0:
+                gif_path = str(episode_gif(result, gif, fps=env.metadata["render_fps"]))
+            records.append(_record(result))
+    finally:
+        env.close()
+    return {"env_id": env_id, "agent": agent, "episodes": records, "mean": _means(records), "gif": gif_path}
+
+
+def _episode_options(source: Any, episodes: int, predictions: Mapping[str, Any] | None) -> list[dict]:
+    if predictions is None:
+        return [{"index": k % len(source)} for k in range(episodes)]
+    ids = [source.id_of(k) for k in range(len(source))]
+    have = [i for i in ids if i in predictions]
+    if not have:
+        raise ValueError("no assembly of the env's source has a prediction")
+    return [{"assembly_id": have[k % len(have)]} for k in range(episodes)]
+
+
+def _record(result: dict[str, Any]) -> dict[str, Any]:
+    s = result["summary"]
+    rec = {
+        "id": s["assembly_id"],
+        "category": s["category"],
+        "n_parts": s["n_parts"],
+        "return": result["return"],
+        "pa": s["pa"],
+        "sr": s["sr"],
+        "kt": s["kt"],
+    }
+    if "physics" in s:
+        ph = s["physics"]
+        rec.update(
+            {
+                "interpenetrating_pairs": len(ph["interpenetrating_pairs"]),
+                "steps_with_displacement": ph["steps_with_displacement"],
+                "welded_stable": ph["welded_stable"],
+            }
+        )
+    return rec
+
+
+def _means(records: list[dict[str, Any]]) -> dict[str, float | None]:
+    keys = [k for k, v in records[0].items() if isinstance(v, bool | int | float) and k != "n_parts"]
+    out: dict[str, float | None] = {}
+    for k in keys:
+        vals = [float(r[k]) for r in records if r.get(k) is not None]
+        out[k] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A human-readable table of a :func:`rollout` summary."""
+    rows = summary["episodes"]
+    phys = "welded_stable" in rows[0]
+    head = f"{'id':<24} {'parts':>5} {'return':>8} {'PA':>5} {'SR':>5} {'KT':>6}"
+    if phys:
+        head += f" {'overlaps':>8} {'moved':>5} {'stable':>6}"
+    lines = [f"{summary['env_id']}  agent={summary['agent']}", head]
+
+    def fmt(r: dict[str, Any], name: str, parts: str) -> str:
+        kt = "-" if r.get("kt") is None else f"{r['kt']:.2f}"
+        line = f"{name:<24} {parts:>5} {r['return']:8.3f} {r['pa']:5.2f} {r['sr']:5.2f} {kt:>6}"
+        if phys:
+            line += f" {_num(r['interpenetrating_pairs'], 8)} {_num(r['steps_with_displacement'], 5)}"
+            line += f" {_num(float(r['welded_stable']), 6)}"
+        return line
+
+    for r in rows:
+        lines.append(fmt(r, r["id"][:24], str(r["n_parts"])))
+    lines.append(fmt(summary["mean"], f"mean of {len(rows)}", ""))
+    if summary.get("gif"):
+        lines.append(f"gif: {summary['gif']}")
+    return "\n".join(lines)
+
+
+def _num(v: float, width: int) -> str:
+    """Integers as integers (per-episode counts), other numbers with two decimals (means)."""
+    return f"{v:{width}d}" if isinstance(v, int) and not isinstance(v, bool) else f"{float(v):{width}.2f}"
+
+
+def check_source(category: str, dataset: str | None) -> None:
+    """Raise :class:`UserError` for a dataset folder that does not exist or an unknown category."""
+    from assembly_sim.errors import UserError
+
+    if dataset is not None:
+        if not Path(dataset).is_dir():
+            raise UserError("dataset folder not found", dataset)
+        return
+    from assembly_sim.datasets.procedural import CATEGORIES
+
+    if category != "all" and category not in CATEGORIES:
+        raise UserError(f"unknown category {category!r}; expected one of {', '.join(CATEGORIES)} or all")
+
+
+def load_predictions(path: str | Path) -> dict[str, Any]:
+    """A predictions file as the agent's dict, validated like ``assembly-sim evaluate`` does."""
+    from assembly_sim.evaluation.predictions import FileSource
+
+    source = FileSource(path)
+    return {
+        key: {"poses": pred.poses.tolist(), **({"order": list(pred.order)} if pred.order is not None else {})}
+        for key, pred in source.predictions.items()
+    }
+
+
+def predict_with_model(
+    dataset: str | Path, checkpoint: str | Path | None, progress: bool = True
+) -> dict[str, Any]:
+    """Run the Manual-PA model on a dataset folder (manuals rendered) and return its predictions dict.
+
+    The model package (torch) is imported only here.
+    """
+    import json
+    import tempfile
+
+    from assembly_sim.errors import UserError
+
+    if checkpoint is None:
+        raise UserError("--agent manual-pa without --predictions needs --checkpoint (a trained model)")
+    try:
+        from model.predict import predict_dataset
+    except ImportError as err:
+        raise UserError(f"the model package is not available ({err})") from None
+    with tempfile.TemporaryDirectory(prefix="assembly-sim-rollout-") as tmp:
+        out = Path(tmp) / "predictions.json"
+        predict_dataset(dataset, checkpoint, out, progress=progress)
+        return json.loads(out.read_text(encoding="utf-8"))
