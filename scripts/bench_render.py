@@ -56,7 +56,7 @@ def bench_assembly() -> Assembly:
     for k in range(8):
         rail = trimesh.creation.cylinder(0.01, 0.86, sections=50)
         rail.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
-        rail.apply_translation((0, -0.2 if k % 2 == 0 else 0.2, 0.2 + 0.125 * k))
+        rail.apply_translation((0, -0.2 if k % 2 == 0 else 0.17, 0.2 + 0.125 * k))
         add(rail, "rail", None if k == 0 else rail0)
     return build_assembly("bench20", "storage", meshes, labels, seed=0, share_geometry=share)
 
@@ -71,8 +71,8 @@ def pybullet_rate(asm: Assembly, size: int, repeat: int) -> float:
     try:
         for i, part in enumerate(asm.parts):
             v = asm.world_vertices(i)
-            shape = pb.createVisualShape(pb.GEOM_MESH, vertices=v.tolist(), indices=part.faces.ravel().tolist(),
-                                         physicsClientId=cid)
+            shape = pb.createVisualShape(pb.GEOM_MESH, vertices=v.tolist(),
+                                         indices=part.faces.ravel().tolist(), physicsClientId=cid)
             pb.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=cid)
         cam = frame_camera([asm.world_vertices(i) for i in range(asm.n_parts)], 0, size)
         view = pb.computeViewMatrix(cam.eye.tolist(), cam.target.tolist(), cam.up.tolist())
@@ -103,7 +103,8 @@ def main() -> None:
         for r in range(args.repeat):
             m = render_manual(asm, size=args.size, seed=r, **kw)
         dt = (time.perf_counter() - t) / args.repeat
-        print(f"{label:24s} {m.n_steps / dt:8.1f} diagrams/s  ({1e3 * dt:.1f} ms per {m.n_steps}-step manual)")
+        print(f"{label:24s} {m.n_steps / dt:8.1f} diagrams/s  "
+              f"({1e3 * dt:.1f} ms per {m.n_steps}-step manual)")
     t = time.perf_counter()
     for _ in range(args.repeat):
         render_assembly(asm, size=args.size)

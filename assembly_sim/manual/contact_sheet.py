@@ -60,11 +60,19 @@ def contact_sheet(
         sheet.paste(Image.fromarray(np.round(rgb).astype(np.uint8)), (x0, y0))
         draw.rectangle((x0, y0, x0 + w - 1, y0 + h - 1), outline=(190, 190, 190))
         draw.text((x0 + 4, y0 + 3), str(k + 1), fill=(0, 0, 0), font=font)
-        parts = manual.step_parts[k]
-        names = ", ".join(f"#{i}" + (f" {labels[i]}" if labels and labels[i] else "") for i in parts)
-        caption = f"+ {names}" + (f"  (view {manual.views[k]})" if len(set(manual.views)) > 1 else "")
+        caption = ("" if len(set(manual.views)) == 1 else f"view {manual.views[k]}: ") + _added(
+            manual.step_parts[k], labels
+        )
         draw.text((x0 + 2, y0 + h + 2), _fit(draw, caption, font, w - 4), fill=(60, 60, 60), font=font)
     return np.asarray(sheet)
+
+
+def _added(parts: list[int], labels: Sequence[str] | None) -> str:
+    """Caption of the parts added at a step: ``"+ #3 leg"``, or ``"+ 4x leg"`` for a group."""
+    names = [labels[i] if labels and i < len(labels) else "" for i in parts]
+    if len(parts) > 1 and names[0] and len(set(names)) == 1:
+        return f"+ {len(parts)}x {names[0]}"
+    return "+ " + ", ".join(f"#{i}" + (f" {n}" if n else "") for i, n in zip(parts, names, strict=True))
 
 
 def _fit(draw: ImageDraw.ImageDraw, text: str, font: ImageFont.FreeTypeFont, width: int) -> str:
