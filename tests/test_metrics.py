@@ -11,7 +11,7 @@ import pytest
 from assembly_sim import pose as P
 from assembly_sim.assembly import Assembly, Part
 from assembly_sim.metrics import aggregate, assembly_metrics, chamfer, kendall_tau, match_parts
-from assembly_sim.metrics.chamfer import nearest_sq_distances
+from assembly_sim.metrics.chamfer import chamfer_matrix, nearest_sq_distances
 from tests.common import assert_close, box_table
 
 # ---------------------------------------------------------------- pure-python reference
@@ -136,6 +136,18 @@ def test_chamfer_broadcasts_and_is_symmetric():
     assert chamfer(a, b).shape == (4,)
     assert_close(chamfer(a, b), chamfer(b, a), rtol=1e-12)
     assert chamfer(a[0], b).shape == ()
+
+
+@pytest.mark.parametrize("mode", ["manual_pa", "image_pa"])
+@pytest.mark.parametrize("n_points", [9, 120])  # brute-force path and k-d tree path
+def test_chamfer_matrix_equals_pairwise_chamfer(mode, n_points):
+    rng = np.random.default_rng(n_points)
+    a = rng.random((3, n_points, 3))
+    b = rng.random((4, n_points + 5, 3))
+    got = chamfer_matrix(a, b, mode)
+    assert got.shape == (3, 4)
+    want = [[ref_chamfer(a[i], b[j], mode) for j in range(4)] for i in range(3)]
+    assert_close(got, want, rtol=1e-9)
 
 
 def test_chamfer_identical_is_zero():

@@ -4,7 +4,7 @@ See :mod:`assembly_sim.metrics.assembly_metrics` for the exact definitions (DESI
 """
 
 from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, aggregate, assembly_metrics, kendall_tau
-from assembly_sim.metrics.chamfer import chamfer, nearest_sq_distances
+from assembly_sim.metrics.chamfer import chamfer, chamfer_matrix, nearest_sq_distances
 from assembly_sim.metrics.matching import match_parts, match_points
 
 __all__ = [
@@ -12,6 +12,7 @@ __all__ = [
     "aggregate",
     "assembly_metrics",
     "chamfer",
+    "chamfer_matrix",
     "kendall_tau",
     "match_parts",
     "match_points",

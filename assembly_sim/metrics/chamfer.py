@@ -96,3 +96,32 @@ def chamfer(a: np.ndarray, b: np.ndarray, mode: str = "manual_pa") -> np.ndarray
     if mode == "manual_pa":
         return d_ab.mean(axis=-1) + d_ba.mean(axis=-1)
     return 0.5 * (np.sqrt(d_ab).mean(axis=-1) + np.sqrt(d_ba).mean(axis=-1))
+
+
+def chamfer_matrix(a: np.ndarray, b: np.ndarray, mode: str = "manual_pa") -> np.ndarray:
+    """Chamfer distance between every cloud of ``a`` and every cloud of ``b``.
+
+    Args:
+        a: ``(K, P, 3)`` point clouds.
+        b: ``(L, Q, 3)`` point clouds.
+        mode: as in :func:`chamfer`.
+    Returns:
+        ``(K, L)`` with entry ``[k, l] = chamfer(a[k], b[l])``. Builds one k-d tree per cloud
+        instead of one per pair, and queries each tree with all the other side's points at once.
+    """
+    if mode not in MODES:
+        raise ValueError(f"unknown chamfer mode {mode!r}; expected one of {MODES}")
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.ndim != 3 or b.ndim != 3 or a.shape[-1] != 3 or b.shape[-1] != 3:
+        raise ValueError(f"expected (K, P, 3) and (L, Q, 3) clouds, got {a.shape} and {b.shape}")
+    k, p = a.shape[:2]
+    l, q = b.shape[:2]
+    if p * q <= _BRUTE_FORCE_PAIRS:
+        return chamfer(a[:, None], b[None, :], mode)
+    # d_ab[k, l, :]: each point of a[k] to its nearest in b[l]; d_ba[k, l, :]: b[l] to a[k].
+    d_ab = np.stack([cKDTree(b[j]).query(a.reshape(-1, 3), k=1)[0].reshape(k, p) for j in range(l)], axis=1)
+    d_ba = np.stack([cKDTree(a[i]).query(b.reshape(-1, 3), k=1)[0].reshape(l, q) for i in range(k)], axis=0)
+    if mode == "manual_pa":
+        return (d_ab**2).mean(axis=-1) + (d_ba**2).mean(axis=-1)
+    return 0.5 * (d_ab.mean(axis=-1) + d_ba.mean(axis=-1))

@@ -15,7 +15,7 @@ from scipy.optimize import linear_sum_assignment
 
 from assembly_sim import pose as P
 from assembly_sim.assembly import Assembly
-from assembly_sim.metrics.chamfer import chamfer
+from assembly_sim.metrics.chamfer import chamfer_matrix
 
 MATCH_CLAMP = 1.0
 
@@ -39,15 +39,9 @@ def match_points(
     multi = [np.asarray(g, dtype=np.int64) for g in groups if len(g) > 1]
     if not multi:
         return perm
-    # One batched chamfer call over every (ground truth, prediction) pair of every group.
-    gt_idx = np.concatenate([np.repeat(g, len(g)) for g in multi])
-    pred_idx = np.concatenate([np.tile(g, len(g)) for g in multi])
-    costs = np.minimum(chamfer(pred_points[pred_idx], gt_points[gt_idx]), clamp)
-    start = 0
     for g in multi:
-        k = len(g)
-        cost = costs[start : start + k * k].reshape(k, k)
-        start += k * k
+        # cost[j, i]: ground-truth part g[j] against predicted part g[i].
+        cost = np.minimum(chamfer_matrix(gt_points[g], pred_points[g]), clamp)
         rows, cols = linear_sum_assignment(cost)
         perm[g[rows]] = g[cols]
     return perm
