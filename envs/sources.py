@@ -134,11 +134,6 @@ class ProceduralSource(AssemblySource):
         return generate(category, seed, max_parts=self.max_parts)
 
     def id_of(self, index: int) -> str:
-        return self[index].id
-
-    def index_of(self, assembly_id: str) -> int:
-        # Ids are only known once generated: look in the cache before generating the range.
-        for k, asm in self._cache.items():
-            if asm.id == assembly_id:
-                return k
-        return super().index_of(assembly_id)
+        # The generator's id scheme: "<category>_<seed:06d>" (no geometry needs building).
+        category, seed = self.key(index)
+        return f"{category}_{seed:06d}"
