@@ -32,9 +32,9 @@ def step_captions(infos: Sequence[dict[str, Any]], n_parts: int) -> list[str]:
         text = f"{info['placed_count']}/{n_parts}  part {info['part']}  CD {info['part_cd']:.4f}"
         text += "  ok" if info["correct"] else "  wrong"
         if info.get("interpenetrating_parts"):
-            text += f"  overlaps {info['interpenetrating_parts']}"
+            text += f"  overlaps {len(info['interpenetrating_parts'])}"
         if info.get("displaced_parts"):
-            text += f"  moved {info['displaced_parts']}"
+            text += f"  moved {len(info['displaced_parts'])}"
         if "episode" in info:
             text += f"  | PA {info['episode']['pa']:.2f}"
         texts.append(text)
