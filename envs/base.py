@@ -135,6 +135,10 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
 
         self._scenes: OrderedDict[int, Scene] = OrderedDict()
         self._renderer = SceneRenderer()
+        # One PyBullet world and one hull cache per env, shared by its scenes (both connect or
+        # load lazily and pickle without process-bound state).
+        self._world: Any = None
+        self._hull_cache: Any = None
         self.scene: Scene | None = None
         self._episode_ready = False
 
@@ -447,6 +451,5 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
     def close(self) -> None:
         """Release the PyBullet clients (safe to call twice)."""
         self._renderer.close()
-        for scene in self._scenes.values():
-            if scene.physics is not None:
-                scene.physics.close()
+        if self._world is not None:
+            self._world.close()

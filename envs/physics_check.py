@@ -3,7 +3,7 @@
 After each placement one FCL proximity query over the placed parts' convex hulls gives both the
 interpenetration of the new part with the others and the contact graph; the partial assembly is
 then settled welded (parts in contact joined rigidly, the joints real furniture has) for the
-env's ``settle_seconds`` in the scene's own PyBullet client, rebuilt from the commanded poses.
+env's ``settle_seconds`` in the env's own PyBullet world, rebuilt from the commanded poses.
 
 Everything is judged against the ground truth's own behaviour (DESIGN "Physics validation":
 each figure beside the ground truth's): a pair of placed parts interpenetrating is *new* only if
@@ -38,15 +38,11 @@ _REFERENCE_CACHE = 512
 
 
 class ScenePhysics:
-    """Per-furniture physics state: hulls, the PyBullet scene, ground-truth reference figures.
-
-    Pickles without its PyBullet client (each process connects its own on first use).
-    """
+    """Per-furniture physics state: hulls and the ground truth's reference figures (picklable)."""
 
     def __init__(self, hulls: list[list[Hull]], gt_poses: np.ndarray) -> None:
         self.hulls = hulls
         self.gt_poses = np.asarray(gt_poses, dtype=np.float64)
-        self.scene = PhysicsScene()
         gt = interpenetration(hulls, self.gt_poses)
         self.gt_pairs = {tuple(p) for p in gt.pairs}
         self._gt_displaced: OrderedDict[tuple[frozenset, float], frozenset] = OrderedDict()
@@ -57,7 +53,7 @@ class ScenePhysics:
         cache = cache or HullCache()
         return cls(cache.assembly_hulls(assembly), assembly.poses)
 
-    def gt_displaced(self, slots: frozenset, settle_seconds: float) -> frozenset:
+    def gt_displaced(self, slots: frozenset, settle_seconds: float, world: PhysicsScene) -> frozenset:
         """Slots that move when only ``slots`` stand at their ground-truth poses and settle welded."""
         key = (frozenset(slots), float(settle_seconds))
         if key in self._gt_displaced:
@@ -69,7 +65,7 @@ class ScenePhysics:
             mode="welded",
             seconds=settle_seconds,
             indices=sorted(slots),
-            scene=self.scene,
+            scene=world,
             rest_seconds=REST_SECONDS,
         )
         out = frozenset(res.displaced_parts) | (frozenset(slots) if res.exploded else frozenset())
@@ -78,16 +74,16 @@ class ScenePhysics:
             self._gt_displaced.popitem(last=False)
         return out
 
-    def close(self) -> None:
-        """Disconnect the PyBullet client."""
-        self.scene.close()
-
 
 def scene_physics(env: SequentialAssemblyEnv) -> ScenePhysics:
-    """The current scene's physics state, built on first use."""
+    """The current scene's physics state, built on first use (and the env's world and hull cache)."""
+    if env._world is None:
+        env._world = PhysicsScene()
+    if env._hull_cache is None:
+        env._hull_cache = HullCache()
     scene = env.scene
     if scene.physics is None:
-        scene.physics = ScenePhysics.for_assembly(scene.assembly)
+        scene.physics = ScenePhysics.for_assembly(scene.assembly, env._hull_cache)
     return scene.physics
 
 
@@ -112,11 +108,11 @@ def check_placement(env: SequentialAssemblyEnv, part: int) -> dict[str, Any]:
         seconds=env.settle_seconds,
         weld_pairs=graph.edges,
         indices=placed,
-        scene=phys.scene,
+        scene=env._world,
         rest_seconds=REST_SECONDS,
     )
     displaced = placed if res.exploded else res.displaced_parts
-    ref = phys.gt_displaced(frozenset(int(slot[i]) for i in placed), env.settle_seconds)
+    ref = phys.gt_displaced(frozenset(int(slot[i]) for i in placed), env.settle_seconds, env._world)
     new_disp = [i for i in displaced if int(slot[i]) not in ref]
     out = {
         "penetration_depth": float(depth),

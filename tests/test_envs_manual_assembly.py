@@ -40,9 +40,10 @@ def rollout(env, seed, n_steps, action_seed=0):
     return out
 
 
+@pytest.mark.parametrize("physics", [False, True])
 @pytest.mark.parametrize("env_id", envs.ENV_IDS)
-def test_check_env_passes_without_warnings(env_id, assemblies):
-    env = make(env_id, assemblies)
+def test_check_env_passes_without_warnings(env_id, physics, assemblies):
+    env = make(env_id, assemblies, physics=physics)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)
@@ -65,10 +66,10 @@ def test_spaces_are_flat_dicts_sb3_accepts(assemblies):
 
 @pytest.mark.parametrize("env_id", envs.ENV_IDS)
 def test_same_seed_same_episode(env_id, assemblies):
-    a = rollout(make(env_id, assemblies), seed=7, n_steps=9)
-    b = rollout(make(env_id, assemblies), seed=7, n_steps=9)
+    a = rollout(make(env_id, assemblies, physics=True), seed=7, n_steps=9)
+    b = rollout(make(env_id, assemblies, physics=True), seed=7, n_steps=9)
     assert data_equivalence(a, b, exact=True)
-    c = rollout(make(env_id, assemblies), seed=7, n_steps=9, action_seed=1)
+    c = rollout(make(env_id, assemblies, physics=True), seed=7, n_steps=9, action_seed=1)
     assert not data_equivalence(a, c)
 
 
@@ -90,7 +91,7 @@ def test_observations_and_infos_are_fresh_objects(assemblies):
 
 @pytest.mark.parametrize("env_id", envs.ENV_IDS)
 def test_env_pickles_mid_episode_and_continues_identically(env_id, assemblies):
-    env = make(env_id, assemblies, render_mode="rgb_array").unwrapped
+    env = make(env_id, assemblies, render_mode="rgb_array", physics=True).unwrapped
     env.reset(seed=1)
     env.render()  # creates the renderer's PyBullet client, which must not travel
     env.step(np.zeros(env.action_space.shape, np.float32))
@@ -104,7 +105,7 @@ def test_env_pickles_mid_episode_and_continues_identically(env_id, assemblies):
 
 
 def test_async_vector_env_with_two_workers(assemblies):
-    fns = [lambda: make(envs.ORDER_CHOSEN_ID, assemblies) for _ in range(2)]
+    fns = [lambda: make(envs.ORDER_CHOSEN_ID, assemblies, physics=True) for _ in range(2)]
     vec = gym.vector.AsyncVectorEnv(fns)
     try:
         obs, infos = vec.reset(seed=[0, 1])
