@@ -44,6 +44,25 @@ def _timed_run(ds, source, out: Path, options, workers: int) -> float:
     return elapsed
 
 
+def _warm_worker(_: int = 0) -> float:
+    """What a fresh worker pays before its first assembly: the evaluation and physics imports."""
+    t0 = time.perf_counter()
+    import assembly_sim.evaluation.pipeline  # noqa: F401
+    import assembly_sim.physics.judge  # noqa: F401
+
+    return time.perf_counter() - t0
+
+
+def _pool_startup(workers: int) -> float:
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        list(pool.map(_warm_worker, range(workers)))
+    return time.perf_counter() - t0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default=None, help="dataset folder (default: generate one)")
@@ -96,7 +115,12 @@ def main() -> int:
         print(f"evaluate --physics --workers 1, warm hull cache: {t1 / n:.2f} s/assembly ({t1:.1f} s total)")
         t2 = _timed_run(ds, source, tmp / "w2", phys, 2)
         print(f"evaluate --physics --workers 2, warm hull cache: {t2 / n:.2f} s/assembly ({t2:.1f} s total)")
-        print(f"speed-up workers 2 vs 1: {t1 / t2:.2f}x")
+        startup = _pool_startup(2)
+        print(f"process pool start-up (2 spawn workers, imports included): {startup:.2f} s")
+        print(
+            f"speed-up workers 2 vs 1: {t1 / t2:.2f}x end to end, "
+            f"{t1 / max(t2 - startup, 1e-9):.2f}x without start-up"
+        )
     return 0
 
 
