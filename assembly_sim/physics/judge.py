@@ -45,10 +45,11 @@ def judge_poses(
     settle_seconds: float = 2.0,
     scene: PhysicsScene | None = None,
     obj_dir: str | None = None,
+    fast: bool = False,
 ) -> dict[str, Any]:
     """The physics record of parts given by their hulls, posed by ``poses`` ``(N, 7)`` (wxyz, world).
 
-    See :func:`judge_assembly` for the record's keys.
+    See :func:`judge_assembly` for the record's keys and ``fast``.
     """
     poses = np.asarray(poses, dtype=np.float64)
     problem = P.validate_poses(poses, len(hulls_per_part), unit_tol=1e-2)
@@ -66,7 +67,7 @@ def judge_poses(
         welded = settle(
             hulls_per_part, lowered, "welded", settle_seconds, weld_pairs=graph.edges, scene=scene
         )
-        free = settle(hulls_per_part, lowered, "free", settle_seconds, scene=scene)
+        free = settle(hulls_per_part, lowered, "free", settle_seconds, scene=scene, stop_when_displaced=fast)
     finally:
         if own:
             scene.close()
@@ -99,6 +100,7 @@ def judge_poses(
         "final_poses_welded": welded.final_poses.tolist(),
         "settle_steps_free": int(free.steps),
         "settle_steps_welded": int(welded.steps),
+        "free_truncated": bool(fast and not free.stable),
     }
 
 
@@ -108,6 +110,7 @@ def judge_assembly(
     cache: HullCache | None = None,
     settle_seconds: float = 2.0,
     scene: PhysicsScene | None = None,
+    fast: bool = False,
 ) -> dict[str, Any]:
     """The physics record P of ``assembly`` posed by ``poses`` ``(N, 7)`` (default: ground truth).
 
@@ -124,8 +127,12 @@ def judge_assembly(
         cache: hull cache (default :class:`HullCache` at its default root).
         settle_seconds: longest settling time of each run.
         scene: a :class:`PhysicsScene` to reuse across calls (default: a temporary one).
+        fast: free settling stops at the first displaced part (``stop_when_displaced``): every
+            flag is the same, but ``max_displacement``, ``mean_displacement``,
+            ``max_rotation_deg`` and ``displaced_parts`` are then lower bounds (the record says
+            ``"free_truncated": true``).
     """
     cache = cache if cache is not None else HullCache()
     hulls = cache.assembly_hulls(assembly)
     poses = assembly.poses if poses is None else poses
-    return judge_poses(hulls, poses, settle_seconds, scene, str(cache.obj_dir))
+    return judge_poses(hulls, poses, settle_seconds, scene, str(cache.obj_dir), fast=fast)

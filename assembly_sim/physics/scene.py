@@ -20,8 +20,13 @@ Body set-up (DESIGN "Physics validation"):
 - friction 0.6: Bullet multiplies the two bodies' coefficients, so every body and the ground get
   sqrt(0.6) and every contact, part-part or part-ground, has 0.6;
 - collision margin 1e-4 per hull (Bullet's default of about 1 mm inflates convex hulls, so stacks
-  stand visibly too tall), restitution 0, sleeping disabled (so results do not depend on
-  Bullet's deactivation timer).
+  stand visibly too tall; measured: a 0.2 m cube rests 0.09 mm high instead of 0.99 mm);
+- friction anchors on: without them resting parts creep under solver jitter (measured: a leg of a
+  ground-truth procedural chair turned 4.2 degrees in 2 s without, 0.15 with; a cylinder-legged
+  table's leg 1.9 without, 0.03 with), at no measurable cost;
+- 50 solver iterations (PyBullet's default, set so results do not change with it: at 20, legs of
+  ground-truth chairs start to walk), restitution 0, sleeping disabled (so results do not
+  depend on Bullet's deactivation timer).
 """
 
 from __future__ import annotations
@@ -36,12 +41,13 @@ import numpy as np
 import pybullet as pb
 
 from assembly_sim import pose as P
-from assembly_sim.physics.shape import PartShape
+from assembly_sim.physics.shape import PartShape, principal_frame
 
 GRAVITY = 9.81
 TIME_STEP = 1.0 / 240.0
 FRICTION = 0.6
 COLLISION_MARGIN = 1e-4
+SOLVER_ITERATIONS = 50
 
 
 def default_obj_dir() -> Path:
@@ -82,10 +88,31 @@ def group_inertia(
     for m, r, c, k in zip(masses, rots, coms, parts, strict=True):
         d = c - com
         inertia += r @ shapes[k].inertia @ r.T + m * (d @ d * np.eye(3) - np.outer(d, d))
-    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
-    if np.linalg.det(axes) < 0:
-        axes[:, 2] = -axes[:, 2]
-    return mass, com, axes, np.maximum(moments, 1e-12)
+    moments, axes = principal_frame(inertia)
+    return mass, com, axes, moments
+
+
+def body_frames(
+    shapes: list[PartShape], poses: np.ndarray, groups: list[list[int]]
+) -> list[tuple[np.ndarray, np.ndarray, float, np.ndarray]]:
+    """Per group: body frame pose ``(7,)`` (centre of mass, principal axes), each part's pose in it
+    ``(n, 7)``, mass and principal moments ``(3,)``. A single part's frame comes precomputed."""
+    out: list = [None] * len(groups)
+    singles = [g for g, parts in enumerate(groups) if len(parts) == 1]
+    if singles:
+        idx = [groups[g][0] for g in singles]
+        local = np.stack([shapes[k].principal_pose for k in idx])
+        frames = P.compose(poses[idx], local)
+        rel = P.inverse(local)
+        for n, g in enumerate(singles):
+            k = idx[n]
+            out[g] = (frames[n], rel[n : n + 1], shapes[k].mass, shapes[k].principal_moments)
+    for g, parts in enumerate(groups):
+        if len(parts) > 1:
+            mass, com, axes, moments = group_inertia(shapes, poses, parts)
+            frame = np.concatenate([com, P.matrix_to_quat(axes)])
+            out[g] = (frame, P.compose(P.inverse(frame)[None], poses[parts]), mass, moments)
+    return out
 
 
 class PhysicsScene:
@@ -143,7 +170,9 @@ class PhysicsScene:
         pb.resetSimulation(physicsClientId=c)
         pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
         pb.setTimeStep(TIME_STEP, physicsClientId=c)
-        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1, numSolverIterations=SOLVER_ITERATIONS, physicsClientId=c
+        )
         plane = pb.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1], physicsClientId=c)
         ground = pb.createMultiBody(0.0, plane, physicsClientId=c)
         pb.changeDynamics(ground, -1, lateralFriction=math.sqrt(FRICTION), restitution=0.0, physicsClientId=c)
@@ -162,10 +191,8 @@ class PhysicsScene:
         self.reset()
         self.n_parts = len(shapes)
         c = self.client
-        for parts in groups:
-            mass, com, axes, moments = group_inertia(shapes, poses, parts)
-            frame = np.concatenate([com, P.matrix_to_quat(axes)])
-            rel = P.compose(P.inverse(frame)[None], poses[parts])
+        frames = body_frames(shapes, poses, groups)
+        for parts, (frame, rel, mass, moments) in zip(groups, frames, strict=True):
             files = [str(shapes[k].obj_path(self.obj_dir)) for k in parts]
             positions = rel[:, :3].tolist()
             orientations = P.wxyz_to_xyzw(rel[:, 3:]).tolist()
@@ -189,7 +216,7 @@ class PhysicsScene:
             pb.changeDynamics(
                 uid, -1, mass=mass, localInertiaDiagonal=moments.tolist(),
                 lateralFriction=math.sqrt(FRICTION), restitution=0.0, collisionMargin=COLLISION_MARGIN,
-                activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c,
+                frictionAnchor=1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c,
             )
             self.bodies.append(Body(uid, list(parts), rel, mass))
         return self.bodies

@@ -22,6 +22,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from assembly_sim import atomic_io
+from assembly_sim.pose import matrix_to_quat
 
 Hull = tuple[np.ndarray, np.ndarray]
 DENSITY = 600.0
@@ -82,6 +83,9 @@ class PartShape:
         geoms: one ``fcl.Convex`` per hull.
         stacked: ``(sum k, 3)`` all hull vertices stacked, hull ``h`` starting at ``starts[h]``.
         starts: ``(H,)`` first row of each hull in ``stacked``.
+        principal_pose: ``(7,)`` the inertial frame (origin ``com``, axes the principal axes of
+            inertia) as a pose in the canonical frame.
+        principal_moments: ``(3,)`` principal moments of inertia (kg m^2) along those axes.
     """
 
     key: str
@@ -96,6 +100,8 @@ class PartShape:
     geoms: list
     stacked: np.ndarray
     starts: np.ndarray
+    principal_pose: np.ndarray
+    principal_moments: np.ndarray
     _equations: list[np.ndarray] | None = field(default=None, repr=False)
     _obj_checked: set[str] = field(default_factory=set, repr=False)
 
@@ -152,6 +158,14 @@ def _convex(v: np.ndarray, f: np.ndarray) -> fcl.Convex:
     return fcl.Convex(np.ascontiguousarray(v, dtype=np.float64), len(f), flat)
 
 
+def principal_frame(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments ``(3,)`` and axes ``(3, 3)`` (columns, a proper rotation) of an inertia tensor."""
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] = -axes[:, 2]
+    return np.maximum(moments, 1e-12), axes
+
+
 def _mass_properties(hulls: list[Hull]) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
     """Per-hull volumes, total mass, centre of mass and inertia about it (density DENSITY)."""
     vols, coms, inertias = [], [], []
@@ -191,6 +205,7 @@ def part_shape(hulls: list[Hull]) -> PartShape:
         raise ValueError("a part needs at least one convex hull")
     hulls = [(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)) for v, f in hulls]
     vols, mass, com, inertia = _mass_properties(hulls)
+    moments, axes = principal_frame(inertia)
     shape = PartShape(
         key=key,
         hulls=hulls,
@@ -204,6 +219,8 @@ def part_shape(hulls: list[Hull]) -> PartShape:
         geoms=[_convex(v, f) for v, f in hulls],
         stacked=np.concatenate([v for v, _ in hulls]),
         starts=np.cumsum([0] + [len(v) for v, _ in hulls[:-1]]).astype(np.int64),
+        principal_pose=np.concatenate([com, matrix_to_quat(axes)]),
+        principal_moments=moments,
     )
     _MEMO[key] = shape
     if len(_MEMO) > _MEMO_SIZE:

@@ -11,11 +11,17 @@ A part is displaced when its frame moves more than 0.02 or turns more than 5 deg
 is stable when no part is displaced and nothing blew up.
 
 Early stop: the run ends once every body has been at rest for ``rest_seconds`` (0.25 s, i.e. 60
-consecutive steps) with linear speed < 1e-3 m/s and angular speed < 1e-2 rad/s. A body that is
-truly balanced never exceeds these; one that tips starts accelerating within a few steps (a
-0.02 x 0.2 x 1.0 plank tilted 2 degrees passes 1e-2 rad/s after about 5 steps). Only a body
-balanced within a few hundredths of a degree of its tipping point can be stopped as "at rest"
-while it is still picking up speed.
+consecutive steps) with linear speed < 1e-3 m/s and angular speed < 1e-2 rad/s, and not before
+``min_seconds`` (0.5 s). A body that is truly balanced stays below these; one that tips keeps
+accelerating (a 0.02 x 0.2 x 1.0 plank standing on end tilted by 2 degrees passes 1e-2 rad/s after
+about 5 steps, tilted by 0.1 degree after about 0.35 s, hence the minimum time). Only a body
+balanced within a few hundredths of a degree of its tipping point can end a run "at rest" while
+it is still picking up speed.
+
+``stop_when_displaced`` ends the run at the first check (every 8 steps) that finds a displaced
+part: the verdict (unstable) is then known, and the displacement figures are lower bounds. It
+buys speed where only the verdict matters (free settling of real furniture seldom comes to rest:
+its loose parts fall and roll for the whole run).
 
 A blow-up is a result, not an exception: non-finite state, a body more than 2.0 from where it
 started (the shape's diagonal is 1) or a body's centre below z = -0.05 (fell through the floor)
@@ -38,6 +44,7 @@ ROTATION_THRESHOLD_DEG = 5.0
 REST_LINEAR = 1e-3
 REST_ANGULAR = 1e-2
 REST_SECONDS = 0.25
+MIN_SECONDS = 0.5
 EJECT_DISTANCE = 2.0
 FLOOR_LIMIT = -0.05
 _POSE_CHECK_EVERY = 8
@@ -110,6 +117,8 @@ def settle(
     lower: bool = False,
     early_stop: bool = True,
     rest_seconds: float = REST_SECONDS,
+    min_seconds: float = MIN_SECONDS,
+    stop_when_displaced: bool = False,
 ) -> SettleResult:
     """Let the posed parts settle under gravity and measure how far each one moves.
 
@@ -122,7 +131,9 @@ def settle(
         indices: parts to simulate (default all); the others are left out of the world.
         scene: a scene (PyBullet client) to reuse; default a temporary one of its own.
         lower: first translate the assembly as a whole so its lowest point is at z = 0.
-        early_stop: stop once every body has been at rest for ``rest_seconds``.
+        early_stop: stop once every body has been at rest for ``rest_seconds`` (and at least
+            ``min_seconds`` have passed).
+        stop_when_displaced: stop as soon as a part is displaced (figures become lower bounds).
     """
     if mode not in ("welded", "free"):
         raise ValueError(f"mode must be 'welded' or 'free', got {mode!r}")
@@ -141,7 +152,8 @@ def settle(
     own = scene is None
     scene = PhysicsScene() if own else scene
     try:
-        return _run(scene, shapes, poses, groups, seconds, early_stop, rest_seconds)
+        return _run(scene, shapes, poses, groups, seconds, early_stop, rest_seconds, min_seconds,
+                    stop_when_displaced)
     finally:
         if own:
             scene.close()
@@ -155,6 +167,8 @@ def _run(
     seconds: float,
     early_stop: bool,
     rest_seconds: float,
+    min_seconds: float,
+    stop_when_displaced: bool,
 ) -> SettleResult:
     n = len(shapes)
     if not groups:
@@ -165,6 +179,7 @@ def _run(
     last_good = start
     max_steps = max(0, int(round(seconds / TIME_STEP)))
     rest_needed = max(1, int(round(rest_seconds / TIME_STEP)))
+    min_steps = int(round(min_seconds / TIME_STEP))
     rest, steps, exploded = 0, 0, False
     while steps < max_steps:
         scene.step()
@@ -179,8 +194,10 @@ def _run(
                 exploded = True
                 break
             last_good = now
+            if stop_when_displaced and _any_displaced(scene, now, poses):
+                break
         rest = rest + 1 if (lin.max() < REST_LINEAR and ang.max() < REST_ANGULAR) else 0
-        if early_stop and rest >= rest_needed:
+        if early_stop and rest >= rest_needed and steps >= min_steps:
             break
     if not exploded:
         now = scene.body_poses()
@@ -192,6 +209,13 @@ def _run(
     disp = np.linalg.norm(final[:, :3] - poses[:, :3], axis=1)
     rot = np.degrees(P.rotation_angle(poses[:, 3:], final[:, 3:]))
     return SettleResult(final, poses.copy(), disp, rot, exploded, steps, [list(g) for g in groups])
+
+
+def _any_displaced(scene: PhysicsScene, body_poses: np.ndarray, start_parts: np.ndarray) -> bool:
+    now = scene.part_poses(body_poses, base=start_parts)
+    moved = np.linalg.norm(now[:, :3] - start_parts[:, :3], axis=1)
+    turned = np.degrees(P.rotation_angle(start_parts[:, 3:], now[:, 3:]))
+    return bool(np.any(moved > DISPLACEMENT_THRESHOLD) or np.any(turned > ROTATION_THRESHOLD_DEG))
 
 
 def _sane(body_poses: np.ndarray, start: np.ndarray) -> bool:
