@@ -467,3 +467,30 @@ def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
     assert gt["interpenetrating_pairs"] == [] and gt["welded_stable"] and gt["free_stable"]
     assert pred["interpenetrating_pairs"] == [[0, 1]] and pred["max_penetration_depth"] > 0.03
     assert len(details["prediction"]["final_poses_free"]) == 2
+
+
+def crashing_judge(assembly, poses, settle_seconds):
+    """Kills its process for one assembly, as an abort in native physics code would."""
+    if assembly.id == "stack2":
+        import os
+
+        os._exit(134)
+    return fake_judge(assembly, poses, settle_seconds)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_native_crash_costs_one_assembly_not_the_run(ds, tmp_path, workers):
+    logs = []
+    summary = pipeline.run_evaluation(
+        ds,
+        open_source("gt"),
+        tmp_path / "out",
+        FAKE_PHYSICS,
+        judge=crashing_judge,
+        workers=workers,
+        isolate=True,
+        progress=False,
+        log=logs.append,
+    )
+    assert summary["failed"] == {"stack2": pipeline.CRASH_MESSAGE}
+    assert set(read_records(tmp_path / "out")) == {"box_table", "stack3"}

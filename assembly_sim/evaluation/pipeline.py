@@ -409,38 +409,58 @@ def _run_serial(jobs: Iterator[tuple], judge: Judge | None) -> Iterator[tuple]:
         yield _task(asm, pred, options, judge)
 
 
+CRASH_MESSAGE = "the worker process died while evaluating it (a crash in native code)"
+
+
 def _run_pool(jobs: Iterator[tuple], judge: Judge | None, workers: int) -> Iterator[tuple]:
+    """Run jobs in a spawn process pool, surviving workers killed by native crashes.
+
+    When a worker dies (an abort in PyBullet, FCL or CoACD), every task in flight is lost with it
+    and the culprit is unknown. Those suspects are rerun one at a time in a fresh pool: a suspect
+    that kills a worker on its own is reported as failed, the others complete normally.
+    """
     ctx = get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-    inflight: dict[Future, str] = {}
+    inflight: dict[Future, tuple] = {}
+    suspects: list[tuple] = []
+    isolating = False
     pending = iter(jobs)
     exhausted = False
     try:
         while True:
-            while not exhausted and len(inflight) < 2 * workers:
-                job = next(pending, None)
-                if job is None:
-                    exhausted = True
+            if isolating and not inflight:
+                if suspects:
+                    job = suspects.pop(0)
+                    inflight[pool.submit(_task, *job, judge)] = job
                 else:
-                    inflight[pool.submit(_task, *job, judge)] = job[0].id
+                    isolating = False
+            if not isolating:
+                while not exhausted and len(inflight) < 2 * workers:
+                    job = next(pending, None)
+                    if job is None:
+                        exhausted = True
+                    else:
+                        inflight[pool.submit(_task, *job, judge)] = job
             if not inflight:
                 break
             done, _ = wait(inflight, return_when=FIRST_COMPLETED)
             broken = False
             for fut in done:
-                asm_id = inflight.pop(fut)
+                job = inflight.pop(fut)
                 try:
                     yield fut.result()
                 except BrokenProcessPool:
                     broken = True
-                    yield asm_id, None, "worker process died (a crash in native code?)"
+                    if isolating:
+                        yield job[0].id, None, CRASH_MESSAGE
+                    else:
+                        suspects.append(job)
             if broken:
-                # Every task still in the dead pool is lost too; report them and start afresh.
-                for asm_id in inflight.values():
-                    yield asm_id, None, "worker process died (a crash in native code?)"
+                suspects.extend(inflight.values())
                 inflight.clear()
                 pool.shutdown(wait=False, cancel_futures=True)
                 pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+                isolating = True
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
@@ -510,6 +530,7 @@ def run_evaluation(
     judge: Judge | None = None,
     progress: bool = True,
     log: Callable[[str], None] = _stderr,
+    isolate: bool | None = None,
 ) -> dict[str, Any]:
     """Evaluate every assembly of ``dataset`` that ``source`` predicts; write the output folder.
 
@@ -524,6 +545,9 @@ def run_evaluation(
         judge: physics judge ``(assembly, poses, settle_seconds) -> P`` (default: the real one).
         progress: show a tqdm bar.
         log: where warnings and per-assembly failures go.
+        isolate: evaluate in worker processes even with ``workers == 1``, so that a native crash
+            (PyBullet, FCL and CoACD can abort the process) costs one assembly, not the run.
+            Default: on when the real physics judge runs.
     Returns:
         The summary (also written to ``summary.json``) with ``"n_evaluated"``, ``"n_skipped"``
         (dataset ids without a prediction), ``"failed"`` ({id: message}) and ``"complete"``.
@@ -574,7 +598,7 @@ def run_evaluation(
     bar = tqdm(total=len(todo), desc="evaluate", unit="asm", disable=not progress, file=sys.stderr)
     if ray_address is not None:
         results = _run_ray(jobs(), judge, ray_address, workers)
-    elif workers > 1:
+    elif workers > 1 or (isolate if isolate is not None else options.physics and judge is None):
         results = _run_pool(jobs(), judge, workers)
     else:
         results = _run_serial(jobs(), judge)
