@@ -31,9 +31,12 @@ from assembly_sim.physics.stability import settle
 if TYPE_CHECKING:
     from envs.base import SequentialAssemblyEnv
 
-# Settling in the env is short, so a body counts as at rest after 0.05 s below the thresholds
-# (the evaluation's 0.25 s would never stop a 0.25 s run early).
+# Settling in the env is brief (0.25 s by default), so a run may stop once every body has been at
+# rest for 0.05 s, after at least 0.1 s (the evaluation's 0.25 s / 0.5 s would never stop a 0.25 s
+# run early). Brief settling catches parts that fall or topple within the step; a slow tip is left
+# to the full evaluation (``assembly-sim evaluate``, 2 s).
 REST_SECONDS = 0.05
+MIN_SECONDS = 0.1
 _REFERENCE_CACHE = 512
 
 
@@ -67,6 +70,7 @@ class ScenePhysics:
             indices=sorted(slots),
             scene=world,
             rest_seconds=REST_SECONDS,
+            min_seconds=MIN_SECONDS,
         )
         out = frozenset(res.displaced_parts) | (frozenset(slots) if res.exploded else frozenset())
         self._gt_displaced[key] = out
@@ -110,6 +114,7 @@ def check_placement(env: SequentialAssemblyEnv, part: int) -> dict[str, Any]:
         indices=placed,
         scene=env._world,
         rest_seconds=REST_SECONDS,
+        min_seconds=MIN_SECONDS,
     )
     displaced = placed if res.exploded else res.displaced_parts
     ref = phys.gt_displaced(frozenset(int(slot[i]) for i in placed), env.settle_seconds, env._world)
