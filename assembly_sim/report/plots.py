@@ -243,14 +243,18 @@ def assembly_picture(
     ]
     if after is not None:
         panels_spec.append(("after free settling", after, offending))
-    drawable = [p for _, p, _ in panels_spec if _finite(p)]
-    lo, hi = _bounds(assembly, drawable)
-    # A part thrown far away (an exploded simulation) would shrink everything else to a dot.
-    ref_lo, ref_hi = _bounds(assembly, drawable[:2])
-    if np.max(hi - lo) > 3.0 * np.max(ref_hi - ref_lo):
-        lo, hi = ref_lo, ref_hi
+    # Ground truth and prediction share one camera, and the settled scene too while it stays
+    # roughly in that frame; parts that fell far (or an exploded simulation) get their own.
+    ref = [p for _, p, _ in panels_spec[:2] if _finite(p)]
+    ref_lo, ref_hi = _bounds(assembly, ref)
+    frames = [(ref_lo, ref_hi)] * len(panels_spec)
+    if after is not None and _finite(after):
+        a_lo, a_hi = _bounds(assembly, [after])
+        margin = 0.25 * float(np.max(ref_hi - ref_lo))
+        if np.any(a_lo < ref_lo - margin) or np.any(a_hi > ref_hi + margin):
+            frames[2] = (a_lo, a_hi)
     panels = []
-    for title, poses, bad in panels_spec:
+    for (title, poses, bad), (lo, hi) in zip(panels_spec, frames, strict=True):
         if not _finite(poses):
             panels.append(_label(_placeholder(size, "simulation exploded (non-finite poses)"), title))
             continue
