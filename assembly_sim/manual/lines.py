@@ -52,6 +52,8 @@ class LineStyle:
             raise ValueError(f"line_width must be positive, got {self.line_width}")
         if not 0 < self.crease_deg < 180:
             raise ValueError(f"crease_deg must be in (0, 180), got {self.crease_deg}")
+        if not self.gap_px > 0:
+            raise ValueError(f"gap_px must be positive, got {self.gap_px}")
 
 
 DEFAULT_STYLE = LineStyle()
