@@ -1,10 +1,11 @@
 """A vectorised numpy z-buffer triangle rasteriser.
 
-Triangles are rasterised scanline by scanline, all triangles of a mesh at once: every (triangle,
-row) pair gets the exact span of pixel centres the triangle covers on that row, every span is
-expanded into pixels, and the nearest fragment per pixel wins. There is no Python loop over
-triangles or pixels, and no pixel outside a triangle is ever visited (a bounding-box rasteriser
-wastes most of its work on long diagonal triangles such as the sides of a tilted leg).
+Triangles are rasterised scanline by scanline, all triangles at once: every (triangle, line)
+pair gets the exact span of pixel centres the triangle covers on that line, every span is expanded
+into pixels, and the nearest fragment per pixel wins one min-scatter. Each triangle is scanned
+across its shorter side (rows for wide triangles, columns for tall ones). There is no Python loop
+over triangles or pixels, and no pixel outside a triangle is ever visited (a bounding-box
+rasteriser wastes most of its work on long diagonal triangles such as the sides of a tilted leg).
 :func:`rasterize_meshes` does this for several meshes in one pass (the parts of an assembly),
 keeping a separate visible surface per mesh, so a manual step can later composite any subset.
 
@@ -28,7 +29,7 @@ _EPS = 1e-7
 
 @dataclass
 class Raster:
-    """The visible surface of one mesh in a crop of the image.
+    """The visible surface of one mesh in a crop of the image (its triangles' pixel bounding box).
 
     Attributes:
         origin: ``(row, column)`` of the crop's top-left pixel in the full image.
@@ -135,8 +136,8 @@ def rasterize_meshes(
         height, width: image size in pixels.
         cull: skip back faces of closed, consistently wound meshes (same image, about half the work).
     Returns:
-        Per mesh the :class:`Raster` of its visible surface, cropped to its covered pixels;
-        face indices refer to that mesh's ``faces``.
+        Per mesh the :class:`Raster` of its visible surface, cropped to its triangles' pixel
+        bounding box; face indices refer to that mesh's ``faces``.
     """
     if height <= 0 or width <= 0:
         raise ValueError(f"image size must be positive, got {width}x{height}")
