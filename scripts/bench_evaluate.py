@@ -5,7 +5,9 @@ without physics, and the speed-up of ``--workers 2`` over ``--workers 1``.
     python scripts/bench_evaluate.py --dataset DIR --sigma 0.01 --settle-seconds 2.0
 
 Physics timings are taken with a warm hull cache (a first pass fills it and is reported as the
-"cold" figure), in a temporary cache folder unless ``--cache`` is given. Prints figures only.
+"cold" figure), in a temporary cache folder unless ``--cache`` is given. With physics the
+evaluation always runs in worker processes (isolation from native crashes), so ``--workers 1``
+pays a pool start-up too; the start-up is measured separately. Prints figures only.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def _timed_run(ds, source, out: Path, options, workers: int) -> float:
     )
     elapsed = time.perf_counter() - t0
     if summary["failed"]:
-        raise SystemExit(f"evaluation failed: {summary['failed']}")
+        print(f"  ({len(summary['failed'])} assemblies failed: {', '.join(summary['failed'])})")
     return elapsed
 
 
@@ -115,11 +117,11 @@ def main() -> int:
         print(f"evaluate --physics --workers 1, warm hull cache: {t1 / n:.2f} s/assembly ({t1:.1f} s total)")
         t2 = _timed_run(ds, source, tmp / "w2", phys, 2)
         print(f"evaluate --physics --workers 2, warm hull cache: {t2 / n:.2f} s/assembly ({t2:.1f} s total)")
-        startup = _pool_startup(2)
-        print(f"process pool start-up (2 spawn workers, imports included): {startup:.2f} s")
+        s1, s2 = _pool_startup(1), _pool_startup(2)
+        print(f"process pool start-up (spawn, imports included): {s1:.2f} s with 1 worker, {s2:.2f} s with 2")
         print(
             f"speed-up workers 2 vs 1: {t1 / t2:.2f}x end to end, "
-            f"{t1 / max(t2 - startup, 1e-9):.2f}x without start-up"
+            f"{(t1 - s1) / max(t2 - s2, 1e-9):.2f}x without the pool start-up"
         )
     return 0
 

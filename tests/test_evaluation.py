@@ -237,7 +237,12 @@ def test_cli_missing_dataset(tmp_path, capsys):
 
 
 def test_cli_bad_options(dataset_root, tmp_path, capsys):
-    for extra in (["--workers", "0"], ["--settle-seconds", "-1"]):
+    for extra in (
+        ["--workers", "0"],
+        ["--settle-seconds", "-1"],
+        ["--threshold", "nan"],
+        ["--threshold", "0"],
+    ):
         rc = main(
             ["evaluate", str(dataset_root), "--predictions", "gt", "--out", str(tmp_path / "o"), *extra]
         )

@@ -558,6 +558,8 @@ def run_evaluation(
         raise UserError(f"--settle-seconds must be >= 0, got {options.settle_seconds}")
     if options.mode not in ("manual_pa", "image_pa"):
         raise UserError(f"unknown metrics mode {options.mode!r}")
+    if not math.isfinite(options.threshold) or options.threshold <= 0:
+        raise UserError(f"--threshold must be a positive number, got {options.threshold}")
     out = Path(out_dir)
     skipped = source.check(dataset)
     run = {
