@@ -4,7 +4,8 @@
   computed by EPA: the shortest translation that separates the two hulls).
 - Overlap fraction: the exact intersection volume of the two parts' hulls (each hull pair's
   intersection is a convex polytope: the intersection of both hulls' half-spaces, by
-  ``scipy.spatial.HalfspaceIntersection``; its volume by ``ConvexHull``), summed over hull pairs
+  ``scipy.spatial.HalfspaceIntersection`` from an interior point, the midpoint of FCL's two EPA
+  witness points, with an LP as fallback; its volume by ``ConvexHull``), summed over hull pairs
   and divided by the smaller part's volume. CoACD hulls of one part barely overlap each other, so
   the sum is the union's volume to within that overlap; the fraction is clipped to 1.
 
@@ -92,6 +93,7 @@ def _interior_point(halfspaces: np.ndarray, guesses: np.ndarray) -> np.ndarray |
 def hull_intersection_volume(
     hull_a: Hull, eq_a: np.ndarray, pose_a: tuple[np.ndarray, np.ndarray],
     hull_b: Hull, eq_b: np.ndarray, pose_b: tuple[np.ndarray, np.ndarray],
+    hint: np.ndarray | None = None,
 ) -> float:
     """Exact volume of the intersection of two posed convex hulls.
 
@@ -99,19 +101,23 @@ def hull_intersection_volume(
         hull_a, hull_b: ``(V (k, 3), F (m, 3))`` in their canonical frames.
         eq_a, eq_b: ``(m, 4)`` half-spaces ``n . x + d <= 0`` of each hull (canonical frame).
         pose_a, pose_b: ``(R (3, 3), t (3,))`` canonical -> world.
+        hint: ``(3,)`` a world point likely inside both (e.g. the EPA witness midpoint); when it
+            is not strictly inside, the vertices of each hull inside the other are tried, then an LP.
     """
     ha = _world_equations(eq_a, *pose_a)
     hb = _world_equations(eq_b, *pose_b)
-    va = hull_a[0] @ pose_a[0].T + pose_a[1]
-    vb = hull_b[0] @ pose_b[0].T + pose_b[1]
-    # Vertices of each hull inside the other lie in the intersection; their mean is a cheap
-    # interior point in the usual case (the LP below handles the rest).
-    inside = np.concatenate([
-        va[np.max(va @ hb[:, :3].T + hb[:, 3], axis=1) <= 0.0],
-        vb[np.max(vb @ ha[:, :3].T + ha[:, 3], axis=1) <= 0.0],
-    ])
     halfspaces = np.concatenate([ha, hb])
-    centre = _interior_point(halfspaces, inside)
+    if hint is not None and np.max(halfspaces[:, :3] @ hint + halfspaces[:, 3]) < -1e-9:
+        centre = np.asarray(hint, dtype=np.float64)
+    else:
+        va = hull_a[0] @ pose_a[0].T + pose_a[1]
+        vb = hull_b[0] @ pose_b[0].T + pose_b[1]
+        # Vertices of each hull inside the other lie in the intersection, and so does their mean.
+        inside = np.concatenate([
+            va[np.max(va @ hb[:, :3].T + hb[:, 3], axis=1) <= 0.0],
+            vb[np.max(vb @ ha[:, :3].T + ha[:, 3], axis=1) <= 0.0],
+        ])
+        centre = _interior_point(halfspaces, inside)
     if centre is None:
         return 0.0
     try:
@@ -142,6 +148,7 @@ def penetration_from_proximity(
                 volume += hull_intersection_volume(
                     shapes[i].hulls[a], shapes[i].equations(a), pose_i,
                     shapes[j].hulls[b], shapes[j].equations(b), pose_j,
+                    hint=prox.witness.get((i, j, a, b)),
                 )
         fraction = min(1.0, volume / min(shapes[i].volume, shapes[j].volume))
         result.depth[(i, j)] = depth

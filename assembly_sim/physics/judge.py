@@ -65,7 +65,8 @@ def judge_poses(
     scene = PhysicsScene(obj_dir) if own else scene
     try:
         welded = settle(
-            hulls_per_part, lowered, "welded", settle_seconds, weld_pairs=graph.edges, scene=scene
+            hulls_per_part, lowered, "welded", settle_seconds, weld_pairs=graph.edges, scene=scene,
+            stop_when_displaced=fast,
         )
         free = settle(hulls_per_part, lowered, "free", settle_seconds, scene=scene, stop_when_displaced=fast)
     finally:
@@ -101,6 +102,7 @@ def judge_poses(
         "settle_steps_free": int(free.steps),
         "settle_steps_welded": int(welded.steps),
         "free_truncated": bool(fast and not free.stable),
+        "welded_truncated": bool(fast and not welded.stable),
     }
 
 
@@ -127,10 +129,10 @@ def judge_assembly(
         cache: hull cache (default :class:`HullCache` at its default root).
         settle_seconds: longest settling time of each run.
         scene: a :class:`PhysicsScene` to reuse across calls (default: a temporary one).
-        fast: free settling stops at the first displaced part (``stop_when_displaced``): every
-            flag is the same, but ``max_displacement``, ``mean_displacement``,
-            ``max_rotation_deg`` and ``displaced_parts`` are then lower bounds (the record says
-            ``"free_truncated": true``).
+        fast: each settling run stops at its first displaced part (``stop_when_displaced``):
+            the flags are the same, but for an unstable run ``max_displacement``,
+            ``mean_displacement``, ``max_rotation_deg``, ``displaced_parts`` (and the welded
+            figures) are lower bounds, marked by ``"free_truncated"`` / ``"welded_truncated"``.
     """
     cache = cache if cache is not None else HullCache()
     hulls = cache.assembly_hulls(assembly)

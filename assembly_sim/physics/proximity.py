@@ -34,6 +34,8 @@ class Proximity:
         lowest_z: ``(N,)`` lowest world z of each part's hulls (NaN for parts not queried).
         hull_pairs: per part pair ``(i, j)``, ``i < j``, the hull pairs within ``margin``:
             ``[(hull of i, hull of j, signed distance), ...]`` (negative: penetration depth).
+        witness: per overlapping hull pair ``(i, j, hull of i, hull of j)``, the midpoint ``(3,)``
+            of the two EPA witness points, a point inside both hulls.
     """
 
     indices: list[int]
@@ -42,6 +44,7 @@ class Proximity:
     translations: np.ndarray
     lowest_z: np.ndarray
     hull_pairs: dict[tuple[int, int], list[tuple[int, int, float]]] = field(default_factory=dict)
+    witness: dict[tuple[int, int, int, int], np.ndarray] = field(default_factory=dict)
 
     def min_distance(self, i: int, j: int) -> float:
         """Smallest signed hull distance between parts ``i`` and ``j`` (inf when beyond the margin)."""
@@ -116,7 +119,7 @@ def proximity(
         boxes[i] = (lo, hi)
         lowest[i] = lo[:, 2].min()
     result = Proximity(idx, margin, rotations, translations, lowest)
-    request = fcl.DistanceRequest(enable_signed_distance=True)
+    request = fcl.DistanceRequest(enable_signed_distance=True, enable_nearest_points=True)
     objects: dict[int, list[fcl.CollisionObject]] = {}
 
     def objs(i: int) -> list[fcl.CollisionObject]:
@@ -131,9 +134,13 @@ def proximity(
         near = np.all((lo_i[:, None] - margin <= hi_j[None]) & (lo_j[None] - margin <= hi_i[:, None]), axis=2)
         entries = []
         for a, b in zip(*np.nonzero(near), strict=True):
-            d = fcl.distance(objs(i)[a], objs(j)[b], request, fcl.DistanceResult())
+            out = fcl.DistanceResult()
+            d = fcl.distance(objs(i)[a], objs(j)[b], request, out)
             if d <= margin:
                 entries.append((int(a), int(b), float(d)))
+                if d < 0.0:
+                    p, q = out.nearest_points
+                    result.witness[(i, j, int(a), int(b))] = 0.5 * (np.asarray(p) + np.asarray(q))
         if entries:
             result.hull_pairs[(i, j)] = entries
     return result
