@@ -29,7 +29,8 @@ def test_decompose_dataset_then_all_hits(dataset, tmp_path, monkeypatch):
 
     monkeypatch.setattr(collision, "decompose_meshes", lambda *a, **k: pytest.fail("decomposed again"))
     again = decompose_dataset(ds, HullCache(tmp_path / "c"), progress=False)
-    assert again["misses"] == 0 and again["hits"] == s["misses"]
+    assert s["misses"] == 4  # top, box leg, cube, cylinder leg (the two tables share their top)
+    assert again["misses"] == 0 and again["hits"] == s["hits"] + s["misses"]
 
 
 def test_decompose_command(dataset, tmp_path, capsys):

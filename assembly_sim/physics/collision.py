@@ -200,17 +200,19 @@ class HullCache:
         self.methods: Counter[str] = Counter()
         self._memory: OrderedDict[str, list[Hull]] = OrderedDict()
         self._lock = threading.Lock()
+        self._inflight: dict[str, threading.Event] = {}
         self._write_warned = False
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_memory"] = OrderedDict()  # workers refill from disk; keeps pickles small
-        del state["_lock"]
+        del state["_lock"], state["_inflight"]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._lock = threading.Lock()
+        self._inflight = {}
 
     @property
     def obj_dir(self) -> Path:
@@ -290,29 +292,48 @@ class HullCache:
         return hulls
 
     def meshes_hulls(self, meshes: list[tuple[np.ndarray, np.ndarray]]) -> list[list[Hull]]:
-        """Hulls of several meshes; identical meshes are decomposed once, misses in one batch."""
+        """Hulls of several meshes; identical meshes are decomposed once, misses in one batch.
+
+        Thread-safe: a mesh another thread of this cache is decomposing is waited for, not redone.
+        """
         keys = [self.key(v, f) for v, f in meshes]
         found: dict[str, list[Hull]] = {}
         missing: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        waiting: dict[str, threading.Event] = {}
         for key, mesh in zip(keys, meshes, strict=True):
-            if key in found or key in missing:
+            if key in found or key in missing or key in waiting:
                 continue
             hulls = self.lookup(key)
-            if hulls is None:
-                missing[key] = mesh
-            else:
+            if hulls is not None:
                 found[key] = hulls
+                continue
+            with self._lock:
+                event = self._inflight.get(key)
+                if event is None:
+                    self._inflight[key] = threading.Event()
+                    missing[key] = mesh
+                else:
+                    waiting[key] = event
         with self._lock:
-            self.hits += len(found)
+            self.hits += len(found) + len(waiting)
             self.misses += len(missing)
-        if missing:
-            results = decompose_meshes(list(missing.values()), self.params, self.timeout)
-            for key, (hulls, method) in zip(missing, results, strict=True):
-                self._store(key, hulls, method)
-                self._remember(key, hulls)
-                with self._lock:
-                    self.methods[method] += 1
-                found[key] = hulls
+        try:
+            if missing:
+                results = decompose_meshes(list(missing.values()), self.params, self.timeout)
+                for key, (hulls, method) in zip(missing, results, strict=True):
+                    self._store(key, hulls, method)
+                    self._remember(key, hulls)
+                    with self._lock:
+                        self.methods[method] += 1
+                    found[key] = hulls
+        finally:
+            with self._lock:
+                for key in missing:
+                    self._inflight.pop(key).set()
+        for key, event in waiting.items():
+            event.wait()
+            hulls = self.lookup(key)
+            found[key] = hulls if hulls is not None else self.meshes_hulls([meshes[keys.index(key)]])[0]
         return [found[k] for k in keys]
 
     def mesh_hulls(self, vertices: np.ndarray, faces: np.ndarray) -> list[Hull]:
