@@ -162,3 +162,23 @@ def test_cache_pickles(tmp_path):
     cache.mesh_hulls(box.vertices, box.faces)
     clone = pickle.loads(pickle.dumps(cache))
     assert clone.root == cache.root and clone.lookup(cache.key(box.vertices, box.faces)) is not None
+
+
+def _fill(root: str) -> int:
+    from tests.physics_scenes import l_shape
+
+    lm = l_shape()
+    cache = HullCache(root)
+    return len(cache.mesh_hulls(lm.vertices, lm.faces)) + len(cache.assembly_hulls(box_table()))
+
+
+def test_processes_fill_one_cache_at_once(tmp_path):
+    import multiprocessing as mp
+
+    with mp.get_context("fork").Pool(2) as pool:
+        counts = pool.map(_fill, [str(tmp_path)] * 2)
+    assert counts[0] == counts[1] >= 7
+    cache = HullCache(tmp_path)
+    lm = l_shape()
+    assert cache.lookup(cache.key(lm.vertices, lm.faces)) is not None
+    assert not list(tmp_path.rglob("*.tmp"))  # no temporary file left behind

@@ -57,9 +57,21 @@ def test_noisy_poses_raise_flags(cache, scene):
     fired = 0
     for asm in assemblies:
         for _ in range(2):
-            rec = judge_assembly(asm, noisy_poses(asm.poses, rng, 0.05, 0.1), cache=cache, scene=scene)
+            noisy = noisy_poses(asm.poses, rng, 0.05, 0.1)
+            rec = judge_assembly(asm, noisy, cache=cache, scene=scene, fast=True)
             fired += bool(rec["interpenetrating_pairs"] or not rec["welded_stable"] or not rec["rooted"])
     assert fired >= 5  # of 6
+
+
+@pytest.mark.parametrize("category", ["chair", "table", "storage"])
+def test_noisy_procedural_furniture_raises_flags(cache, scene, category):
+    rng = np.random.default_rng(1)
+    fired = 0
+    for seed in range(3):
+        asm = _procedural(category, seed)
+        rec = judge_assembly(asm, noisy_poses(asm.poses, rng, 0.05, 0.1), cache=cache, scene=scene, fast=True)
+        fired += bool(rec["interpenetrating_pairs"] or not rec["welded_stable"] or not rec["rooted"])
+    assert fired >= 2  # of 3
 
 
 def test_lifted_assembly_is_lowered_first(cache, scene):
