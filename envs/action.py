@@ -61,9 +61,11 @@ def pose_to_action(pose: np.ndarray) -> np.ndarray:
     Args:
         pose: ``(..., 7)`` poses; the translation should lie inside the workspace.
     Returns:
-        ``(..., 6)`` float32 action entries (translation clipped to [-1, 1]).
+        ``(..., 6)`` float64 action entries (translation clipped to [-1, 1]). The env computes in
+        float64 and accepts them as they are: rounding to the space's float32 would move a part
+        by about 3e-8, which turns the exactly flush joints of a ground truth into near-contacts.
     """
     pose = np.asarray(pose, dtype=np.float64)
     t = np.clip((pose[..., :3] - _CENTRE) / _HALF, -1.0, 1.0)
     r = P.quat_to_axis_angle(pose[..., 3:]) / np.pi
-    return np.concatenate([t, r], axis=-1).astype(np.float32)
+    return np.concatenate([t, r], axis=-1)

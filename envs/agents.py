@@ -46,7 +46,7 @@ class _PoseAgent:
         if env.chooses_part:
             placed = np.asarray(obs["placed"]) > 0.5
             part = next(i for i in self._order if not placed[i])
-            scores = np.full(env.max_parts, -1.0, np.float32)
+            scores = np.full(env.max_parts, -1.0)
             scores[part] = 1.0
             return np.concatenate([pose_to_action(self._poses[part]), scores])
         part = int(np.argmax(obs["target_part"]))

@@ -15,9 +15,9 @@ def test_pose_roundtrip_through_action():
     poses = np.concatenate(
         [rng.uniform(A.WORKSPACE_LOW, A.WORKSPACE_HIGH, (50, 3)), P.random_quat(rng, 50)], axis=1
     )
-    decoded = A.action_to_pose(A.pose_to_action(poses).astype(np.float64))
-    assert_close(decoded[:, :3], poses[:, :3], atol=1e-6)
-    assert np.all(P.rotation_angle(decoded[:, 3:], poses[:, 3:]) < 1e-5)
+    decoded = A.action_to_pose(A.pose_to_action(poses))
+    assert_close(decoded[:, :3], poses[:, :3], atol=1e-12)
+    assert np.all(P.rotation_angle(decoded[:, 3:], poses[:, 3:]) < 1e-6)
 
 
 def test_action_bounds_cover_every_rotation_and_the_workspace():

@@ -206,10 +206,10 @@ def test_episode_metrics_equal_the_official_metrics(assemblies):
 
 
 def A_decoded(poses):
-    """Poses after the float32 action round trip (what the env actually placed)."""
+    """Poses after the action round trip (what the env actually placed)."""
     from envs.action import action_to_pose
 
-    return action_to_pose(pose_to_action(poses).astype(np.float64))
+    return action_to_pose(pose_to_action(poses))
 
 
 def test_render_shows_diagram_beside_scene(assemblies):

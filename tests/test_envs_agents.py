@@ -1,0 +1,168 @@
+"""Reference agents on generated furniture, the predictions agent, GIF recording, the rollout command."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from PIL import Image
+
+import envs
+from assembly_sim.cli import main
+from assembly_sim.datasets.procedural import CATEGORIES, generate
+from envs.agents import ManualPAAgent, OracleAgent, RandomAgent, make_agent, parse_prediction, run_episode
+from envs.recording import episode_gif
+from tests.common import box_table
+
+
+@pytest.fixture(scope="module")
+def furniture():
+    return [generate(c, s) for c in CATEGORIES for s in (0, 1, 2)]
+
+
+@pytest.mark.parametrize("env_id", envs.ENV_IDS)
+def test_oracle_succeeds_on_every_category_with_physics(env_id, furniture):
+    env = gym.make(env_id, assemblies=furniture, image_size=40)
+    for k, asm in enumerate(furniture):
+        result = run_episode(env, OracleAgent(), seed=k, options={"index": k})
+        s = result["summary"]
+        assert s["assembly_id"] == asm.id
+        assert s["pa"] == 1.0 and s["sr"] == 1.0 and s["kt"] == pytest.approx(1.0), (asm.id, s)
+        # The ground truth is physically sensible: nothing new overlaps or moves, so no penalty.
+        ph = s["physics"]
+        assert ph["new_interpenetrations"] == 0 and ph["new_displaced"] == 0, (asm.id, ph)
+        assert ph["welded_stable"] and ph["connected"] and ph["rooted"], (asm.id, ph)
+        assert result["return"] == pytest.approx(asm.n_parts, abs=1e-6)
+        assert result["infos"][-1]["is_success"]
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", envs.ENV_IDS)
+def test_random_agent_essentially_never_succeeds(env_id, furniture):
+    env = gym.make(env_id, assemblies=furniture, image_size=40, physics=False)
+    agent = RandomAgent(seed=0)
+    results = [run_episode(env, agent, seed=k) for k in range(12)]
+    assert all(r["summary"]["sr"] == 0.0 for r in results)
+    assert np.mean([r["summary"]["pa"] for r in results]) < 0.1
+    assert np.mean([r["return"] for r in results]) < 0.0
+
+
+def test_random_agent_is_penalised_by_physics(furniture):
+    env = gym.make(envs.ORDER_GIVEN_ID, assemblies=furniture[:2], image_size=40)
+    result = run_episode(env, RandomAgent(seed=3), seed=0)
+    ph = result["summary"]["physics"]
+    # Random parts float in mid-air: they fall, and the env says so.
+    assert ph["steps_with_displacement"] > 0 and ph["new_displaced"] > 0
+    assert not ph["welded_stable"]
+
+
+def test_manual_pa_agent_follows_the_predictions(furniture):
+    asm = furniture[0]
+    rng = np.random.default_rng(0)
+    order = list(rng.permutation(asm.n_parts))
+    poses = asm.poses.copy()
+    wrong = order[0]
+    poses[wrong, :3] += [0.2, 0.0, 0.1]  # one part clearly misplaced
+    predictions = {asm.id: {"order": [int(i) for i in order], "poses": poses.tolist()}}
+    env = gym.make(envs.ORDER_CHOSEN_ID, assemblies=[asm], image_size=40, physics=False)
+    result = run_episode(env, ManualPAAgent(predictions), seed=0)
+    s = result["summary"]
+    assert s["order"] == order
+    assert s["pa"] == pytest.approx(1 - 1 / asm.n_parts)
+    assert [i["correct"] for i in result["infos"]] == [p != wrong for p in order]
+    with pytest.raises(KeyError, match="no prediction"):
+        run_episode(env, ManualPAAgent({}), seed=0)
+
+
+def test_parse_prediction_rejects_bad_entries():
+    with pytest.raises(ValueError, match="poses must be 2"):
+        parse_prediction({"poses": [[0, 0, 0, 1, 0, 0, 0]]}, 2)
+    with pytest.raises(ValueError, match="permutation"):
+        parse_prediction({"poses": [[0, 0, 0, 1, 0, 0, 0]] * 2, "order": [0, 0]}, 2)
+    with pytest.raises(ValueError, match="zero norm"):
+        parse_prediction({"poses": [[0, 0, 0, 0, 0, 0, 0]]}, 1)
+    poses, order = parse_prediction({"poses": [[0, 0, 0, 2, 0, 0, 0]]}, 1)
+    assert poses[0, 3] == 1.0 and order == [0]
+    with pytest.raises(ValueError, match="unknown agent"):
+        make_agent("clever")
+
+
+def test_episode_gif_is_written_and_animated(tmp_path):
+    env = gym.make(
+        envs.ORDER_GIVEN_ID,
+        assemblies=[box_table()],
+        image_size=40,
+        physics=False,
+        render_mode="rgb_array",
+        render_size=64,
+    )
+    result = run_episode(env, OracleAgent(), seed=0, record=True)
+    path = episode_gif(result, tmp_path / "episode.gif")
+    with Image.open(path) as gif:
+        assert gif.n_frames >= 2
+        assert gif.size[0] == 128
+    with pytest.raises(ValueError, match="record=True"):
+        episode_gif(run_episode(env, OracleAgent(), seed=0), tmp_path / "x.gif")
+
+
+def test_rollout_command(tmp_path, capsys, furniture):
+    gif = tmp_path / "oracle.gif"
+    out = tmp_path / "summary.json"
+    assert (
+        main(
+            [
+                "rollout",
+                "--agent",
+                "oracle",
+                "--category",
+                "table",
+                "--episodes",
+                "2",
+                "--no-physics",
+                "--gif",
+                str(gif),
+                "--json",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "table_000000" in text and "mean of 2" in text
+    summary = json.loads(out.read_text())
+    assert summary["mean"]["pa"] == 1.0 and gif.exists()
+
+    asm = generate("chair", 5)
+    preds = tmp_path / "preds.json"
+    preds.write_text(json.dumps({asm.id: {"order": asm.order, "poses": asm.poses.tolist()}}))
+    assert (
+        main(
+            [
+                "rollout",
+                "--agent",
+                "manual-pa",
+                "--predictions",
+                str(preds),
+                "--category",
+                "chair",
+                "--seed",
+                "5",
+                "--episodes",
+                "1",
+                "--choose-order",
+                "--no-physics",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert "chair_000005" in capsys.readouterr().out
+    # Bad input: one line, exit status 2.
+    assert main(["rollout", "--category", "sofa", "--no-progress"]) == 2
+    assert main(["rollout", "--agent", "manual-pa", "--no-progress"]) == 2
+    assert main(["rollout", "--agent", "manual-pa", "--predictions", str(tmp_path / "none.json")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown category" in err and "needs --predictions" in err and "not found" in err
