@@ -1,7 +1,11 @@
 """Interpenetration of posed parts: per part pair, penetration depth and overlap volume fraction.
 
 - Depth: the deepest hull-pair penetration (minus FCL's signed distance of two ``fcl.Convex``,
-  computed by EPA: the shortest translation that separates the two hulls).
+  computed by EPA: the shortest translation that separates the two hulls). Two guards against
+  EPA's rare degenerate answers on touching faces: a depth counts only when the two hulls'
+  interiors really meet (the half-space intersection below has an interior point), and it is
+  capped by the smallest overlap of the two hulls along their face normals (an upper bound of the
+  true depth, exact for face contact).
 - Overlap fraction: the exact intersection volume of the two parts' hulls (each hull pair's
   intersection is a convex polytope: the intersection of both hulls' half-spaces, by
   ``scipy.spatial.HalfspaceIntersection`` from an interior point, the midpoint of FCL's two EPA
@@ -74,6 +78,15 @@ def _world_equations(eq: np.ndarray, rot: np.ndarray, t: np.ndarray) -> np.ndarr
     return np.column_stack([normals, eq[:, 3] - normals @ t])
 
 
+def _face_axis_depth(va: np.ndarray, vb: np.ndarray, ha: np.ndarray, hb: np.ndarray) -> float:
+    """Smallest overlap of two posed hulls (world vertices ``va``, ``vb``) along their face
+    normals (rows of ``ha``, ``hb``): an upper bound of their penetration depth."""
+    normals = np.concatenate([ha[:, :3], hb[:, :3]])
+    pa, pb = va @ normals.T, vb @ normals.T
+    overlap = np.minimum(pa.max(axis=0) - pb.min(axis=0), pb.max(axis=0) - pa.min(axis=0))
+    return float(max(0.0, overlap.min()))
+
+
 def _interior_point(halfspaces: np.ndarray, guesses: np.ndarray) -> np.ndarray | None:
     """A point strictly inside ``A x + b <= 0`` (rows ``[A, b]``), or None if the set has no interior."""
     if len(guesses):
@@ -94,8 +107,9 @@ def hull_intersection_volume(
     hull_a: Hull, eq_a: np.ndarray, pose_a: tuple[np.ndarray, np.ndarray],
     hull_b: Hull, eq_b: np.ndarray, pose_b: tuple[np.ndarray, np.ndarray],
     hint: np.ndarray | None = None,
-) -> float:
-    """Exact volume of the intersection of two posed convex hulls.
+) -> float | None:
+    """Exact volume of the intersection of two posed convex hulls; None when the intersection
+    has no interior (the hulls are apart or only touch).
 
     Args:
         hull_a, hull_b: ``(V (k, 3), F (m, 3))`` in their canonical frames.
@@ -104,14 +118,24 @@ def hull_intersection_volume(
         hint: ``(3,)`` a world point likely inside both (e.g. the EPA witness midpoint); when it
             is not strictly inside, the vertices of each hull inside the other are tried, then an LP.
     """
+    return _overlap(hull_a, eq_a, pose_a, hull_b, eq_b, pose_b, hint)[0]
+
+
+def _overlap(
+    hull_a: Hull, eq_a: np.ndarray, pose_a: tuple[np.ndarray, np.ndarray],
+    hull_b: Hull, eq_b: np.ndarray, pose_b: tuple[np.ndarray, np.ndarray],
+    hint: np.ndarray | None,
+) -> tuple[float | None, float]:
+    """(intersection volume or None without interior, face-normal depth bound) of two posed hulls."""
     ha = _world_equations(eq_a, *pose_a)
     hb = _world_equations(eq_b, *pose_b)
+    va = hull_a[0] @ pose_a[0].T + pose_a[1]
+    vb = hull_b[0] @ pose_b[0].T + pose_b[1]
+    bound = _face_axis_depth(va, vb, ha, hb)
     halfspaces = np.concatenate([ha, hb])
     if hint is not None and np.max(halfspaces[:, :3] @ hint + halfspaces[:, 3]) < -1e-9:
         centre = np.asarray(hint, dtype=np.float64)
     else:
-        va = hull_a[0] @ pose_a[0].T + pose_a[1]
-        vb = hull_b[0] @ pose_b[0].T + pose_b[1]
         # Vertices of each hull inside the other lie in the intersection, and so does their mean.
         inside = np.concatenate([
             va[np.max(va @ hb[:, :3].T + hb[:, 3], axis=1) <= 0.0],
@@ -119,12 +143,12 @@ def hull_intersection_volume(
         ])
         centre = _interior_point(halfspaces, inside)
     if centre is None:
-        return 0.0
+        return None, bound
     try:
         pts = HalfspaceIntersection(halfspaces, centre).intersections
-        return float(ConvexHull(pts).volume)
+        return float(ConvexHull(pts).volume), bound
     except (QhullError, ValueError):
-        return 0.0  # flat intersection: no volume
+        return 0.0, bound  # flat intersection: no volume
 
 
 def penetration_from_proximity(
@@ -139,17 +163,22 @@ def penetration_from_proximity(
         overlapping = [(a, b, -d) for a, b, d in entries if d < 0.0]
         if not overlapping:
             continue
-        depth = max(dep for _, _, dep in overlapping)
-        volume = 0.0
+        depth, volume = 0.0, 0.0
         pose_i = (prox.rotations[i], prox.translations[i])
         pose_j = (prox.rotations[j], prox.translations[j])
         for a, b, dep in overlapping:
-            if dep > VOLUME_MIN_DEPTH:
-                volume += hull_intersection_volume(
-                    shapes[i].hulls[a], shapes[i].equations(a), pose_i,
-                    shapes[j].hulls[b], shapes[j].equations(b), pose_j,
-                    hint=prox.witness.get((i, j, a, b)),
-                )
+            if dep <= VOLUME_MIN_DEPTH:
+                depth = max(depth, dep)
+                continue
+            vol, bound = _overlap(
+                shapes[i].hulls[a], shapes[i].equations(a), pose_i,
+                shapes[j].hulls[b], shapes[j].equations(b), pose_j,
+                prox.witness.get((i, j, a, b)),
+            )
+            if vol is None:
+                continue  # interiors do not meet: a degenerate EPA depth of touching hulls
+            depth = max(depth, min(dep, bound))
+            volume += vol
         fraction = min(1.0, volume / min(shapes[i].volume, shapes[j].volume))
         result.depth[(i, j)] = depth
         result.overlap_fraction[(i, j)] = fraction

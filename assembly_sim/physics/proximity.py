@@ -5,8 +5,13 @@ Broadphase: one ``fcl.Box`` per part (its canonical bounding box, grown by the q
 posed in the world, i.e. an oriented box) in an ``fcl.DynamicAABBTreeCollisionManager``; its
 self-collision query yields the part pairs whose grown boxes overlap. Midphase: world AABBs of the
 hulls of such a pair, grown by the margin. Narrowphase: signed distance of each remaining hull pair
-with ``fcl.distance(enable_signed_distance=True)`` on ``fcl.Convex`` (GJK, EPA when they overlap:
-exact for convex shapes; mesh-mesh depth is not, which is why everything runs on hulls).
+with ``fcl.distance(enable_signed_distance=True)`` on ``fcl.Convex`` (GJK, EPA when they overlap;
+mesh-mesh depth is not meaningful, which is why everything runs on hulls). Measured on 600 random
+box pairs (a third stacked flush or slightly sunk) against an exact separating-axis computation:
+the signed distance's depth is exact to 4e-16, while ``fcl.collide``'s contact depth was wrong
+(by up to 0.2) for 100 (libccd) or 220 (built-in solver) of them. EPA can still degenerate on
+flush face contact (measured once: -0.18 for a shelf plank resting on an apron);
+:mod:`~assembly_sim.physics.interpenetration` guards against that.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ class Proximity:
         hull_pairs: per part pair ``(i, j)``, ``i < j``, the hull pairs within ``margin``:
             ``[(hull of i, hull of j, signed distance), ...]`` (negative: penetration depth).
         witness: per overlapping hull pair ``(i, j, hull of i, hull of j)``, the midpoint ``(3,)``
-            of the two EPA witness points, a point inside both hulls.
+            of the two EPA witness points, usually a point inside both hulls.
     """
 
     indices: list[int]
@@ -135,9 +140,9 @@ def proximity(
         entries = []
         for a, b in zip(*np.nonzero(near), strict=True):
             out = fcl.DistanceResult()
-            d = fcl.distance(objs(i)[a], objs(j)[b], request, out)
+            d = float(fcl.distance(objs(i)[a], objs(j)[b], request, out))
             if d <= margin:
-                entries.append((int(a), int(b), float(d)))
+                entries.append((int(a), int(b), d))
                 if d < 0.0:
                     p, q = out.nearest_points
                     result.witness[(i, j, int(a), int(b))] = 0.5 * (np.asarray(p) + np.asarray(q))
