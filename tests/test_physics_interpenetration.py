@@ -140,3 +140,38 @@ def test_flush_contact_where_signed_distance_degenerates():
     sunk[0, 2] -= 0.01  # now really 0.01 deep
     deep = interpenetration(hulls, sunk)
     assert deep.pairs == [(0, 1)] and deep.depth[(0, 1)] == pytest.approx(0.01, abs=1e-6)
+
+
+def _sat_depth(va, vb, ra, rb):
+    """Exact penetration depth of two boxes: the smallest overlap over the 15 separating axes."""
+    best = np.inf
+    for ax in [*ra.T, *rb.T, *(np.cross(x, y) for x in ra.T for y in rb.T)]:
+        n = np.linalg.norm(ax)
+        if n < 1e-9:
+            continue
+        pa, pb = va @ (ax / n), vb @ (ax / n)
+        overlap = min(pa.max() - pb.min(), pb.max() - pa.min())
+        if overlap <= 0:
+            return 0.0
+        best = min(best, overlap)
+    return best
+
+
+def test_depth_of_random_box_pairs_is_exact():
+    rng = np.random.default_rng(7)
+    for trial in range(120):
+        ea, eb = rng.uniform(0.02, 0.4, 3), rng.uniform(0.02, 0.4, 3)
+        qa = P.random_quat(rng)
+        if trial % 3 == 0:  # b stacked on a's top face, turned, flush or slightly sunk
+            ra = P.quat_to_matrix(qa)
+            sink = [0.0, rng.uniform(0, 0.01)][trial % 2]
+            t = ra @ np.r_[rng.uniform(-0.5, 0.5, 2) * ea[:2], (ea[2] + eb[2]) / 2 - sink]
+            pb = np.r_[t, P.quat_multiply(qa, P.axis_angle_to_quat(np.r_[0, 0, rng.uniform(0, np.pi)]))]
+        else:
+            pb = np.r_[rng.normal(0, 0.15, 3), P.random_quat(rng)]
+        poses = np.stack([np.r_[0, 0, 0, qa], pb])
+        ha, hb = box_hulls(*ea), box_hulls(*eb)
+        ra, rb = P.quat_to_matrix(poses[:, 3:])
+        truth = _sat_depth(P.apply_pose(poses[0], ha[0][0]), P.apply_pose(poses[1], hb[0][0]), ra, rb)
+        got = interpenetration([ha, hb], poses).depth.get((0, 1), 0.0)
+        assert abs(got - truth) < 1e-9, (trial, got, truth)
