@@ -32,14 +32,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 from assembly_sim import pose as P
 from assembly_sim.assembly import MAX_PARTS, Assembly
 from assembly_sim.geometry import sampling
 from assembly_sim.metrics import PA_THRESHOLD, kendall_tau
 from envs import action as A
+from envs.matching import PartClouds, lazy_assignment
 from envs.rendering import SceneRenderer
 from envs.sources import AssemblySource, DatasetSource, ListSource, ProceduralSource
 
@@ -69,8 +68,7 @@ class Scene:
     diffs: np.ndarray  # (S, H, W) uint8 difference images
     obs_points: np.ndarray  # (M, K, 3) float32 canonical points, zero-padded
     mask: np.ndarray  # (M,) float32, 1 for real parts
-    canonical: list[np.ndarray]  # per part (P, 3) float64 canonical points
-    trees: list[cKDTree]  # per part k-d tree of its canonical points
+    clouds: PartClouds  # canonical clouds with k-d trees and bound subsets
     gt_matrices: np.ndarray  # (N, 4, 4) ground-truth transforms
     group_of: np.ndarray  # (N,) group index per part
     physics: Any = None  # envs.physics_check.ScenePhysics, built on first physics step
@@ -181,17 +179,14 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             raise ValueError(f"assembly {asm.id} has {n} parts, more than max_parts={self.max_parts}")
         images, diffs = self._render_manual(asm)
         obs_points = np.zeros((self.max_parts, self.n_points, 3), np.float32)
-        canonical, trees, subsets = [], [], {}
+        subsets: dict[int, np.ndarray] = {}
         for i, part in enumerate(asm.parts):
             pts = np.asarray(part.points, dtype=np.float64)
-            canonical.append(pts)
-            # Equivalent parts share one points array: one subset and one tree serve the group.
+            # Equivalent parts share one points array: one subset serves the group.
             key = id(part.points)
             if key not in subsets:
-                subsets[key] = (sampling.farthest_point_sampling(pts, self.n_points), cKDTree(pts))
-            idx, tree = subsets[key]
-            trees.append(tree)
-            chosen = pts[idx]
+                subsets[key] = sampling.farthest_point_sampling(pts, self.n_points)
+            chosen = pts[subsets[key]]
             if len(chosen) < self.n_points:  # fewer points than asked: repeat them cyclically
                 chosen = chosen[np.arange(self.n_points) % len(chosen)]
             obs_points[i] = np.clip(chosen, -1.0, 1.0)
@@ -204,8 +199,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             diffs=diffs,
             obs_points=obs_points,
             mask=mask,
-            canonical=canonical,
-            trees=trees,
+            clouds=PartClouds([p.points for p in asm.parts]),
             gt_matrices=P.pose_to_matrix(asm.poses),
             group_of=asm.group_ids,
         )
@@ -231,7 +225,11 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         self._poses = np.tile(P.IDENTITY_POSE, (n, 1))
         self._slot_of = np.full(n, -1, dtype=np.int64)  # GT slot claimed by each placed part
         self._claimed = np.zeros(n, dtype=bool)
-        self._cost = np.full((n, n), MATCH_CLAMP)  # [gt slot, part] clamped matching cost
+        # [gt slot, part] clamped matching cost CD(T_part X_part, T_slot X_slot): a lower bound
+        # until computed exactly (see envs.matching).
+        self._cost = np.full((n, n), MATCH_CLAMP)
+        self._exact = np.zeros((n, n), dtype=bool)
+        self._mats = np.tile(np.eye(4), (n, 1, 1))
         self._part_cd = np.full(n, np.nan)  # CD of each placed part against its claimed slot
         self._sequence: list[int] = []
         self._physics_log: list[dict] = []
@@ -291,39 +289,31 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
 
     def _place(self, part: int, pose: np.ndarray) -> None:
         asm = self.assembly
-        scene = self.scene
+        clouds, gt = self.scene.clouds, self.scene.gt_matrices
         self._placed[part] = True
         self._poses[part] = pose
         self._sequence.append(part)
-        t_part = P.pose_to_matrix(pose)
-        group = asm.groups[scene.group_of[part]]
-        for j in group:
-            self._cost[j, part] = min(self._chamfer(part, t_part, j, j), MATCH_CLAMP)
+        t_part = self._mats[part] = P.pose_to_matrix(pose)
+        group = asm.groups[self.scene.group_of[part]]
         free = [j for j in group if not self._claimed[j]]
-        slot = min(free, key=lambda j: (self._cost[j, part], j))
+        estimate = {}
+        if len(group) > 1:
+            for j in group:
+                low, estimate[j] = clouds.bounds(part, t_part, j, gt[j])
+                self._cost[j, part] = min(low, MATCH_CLAMP)
+        # Claim the free slot that looks closest (a cheap estimate; the final matching is exact).
+        slot = min(free, key=lambda j: (estimate.get(j, 0.0), j))
+        matched = clouds.chamfer(part, t_part, slot, gt[slot])
+        self._cost[slot, part] = min(matched, MATCH_CLAMP)
+        self._exact[slot, part] = True
         self._claimed[slot] = True
         self._slot_of[part] = slot
-        same_points = scene.canonical[part] is scene.canonical[slot]
-        cd = self._cost[slot, part] if same_points else self._chamfer(slot, t_part, slot, slot)
+        # The part's distance puts its pose on the slot's own points (as the official metric).
+        cd = matched if clouds.same(part, slot) else clouds.chamfer(slot, t_part, slot, gt[slot])
         self._part_cd[part] = cd
         self._last_step = {"part": part, "slot": slot, "cd": float(cd)}
         if self.physics:
             self._last_step["physics"] = self._physics_check(part)
-
-    def _chamfer(self, a: int, t_a: np.ndarray, b: int, gt: int) -> float:
-        """``CD(T_a X_a, T_gt X_b)`` with both clouds' k-d trees built once (distances are rigid-invariant).
-
-        ``X_a``, ``X_b`` are the canonical points of parts ``a`` and ``b``; ``T_gt`` is the
-        ground-truth transform of part ``gt``.
-        """
-        scene = self.scene
-        t_b = scene.gt_matrices[gt]
-        rel_ab = np.linalg.solve(t_b, t_a)  # X_a's frame into X_b's: T_b^-1 T_a
-        rel_ba = np.linalg.solve(t_a, t_b)
-        xa, xb = scene.canonical[a], scene.canonical[b]
-        d_ab = scene.trees[b].query(xa @ rel_ab[:3, :3].T + rel_ab[:3, 3])[0]
-        d_ba = scene.trees[a].query(xb @ rel_ba[:3, :3].T + rel_ba[:3, 3])[0]
-        return float(np.mean(d_ab**2) + np.mean(d_ba**2))
 
     def _physics_check(self, part: int) -> dict[str, Any]:
         """Interpenetration and settling of the partial assembly after placing ``part``."""
@@ -350,20 +340,22 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         """PA/SR with the official Hungarian matching, KT of the placement order, physics totals."""
         asm = self.assembly
         n = asm.n_parts
+        clouds, gt = self.scene.clouds, self.scene.gt_matrices
         perm = np.arange(n)
         for g in asm.groups:
             if len(g) > 1:
                 g = np.asarray(g)
-                rows, cols = linear_sum_assignment(self._cost[np.ix_(g, g)])
+
+                def exact(r: int, c: int, g: np.ndarray = g) -> float:
+                    return min(clouds.chamfer(g[c], self._mats[g[c]], g[r], gt[g[r]]), MATCH_CLAMP)
+
+                rows, cols = lazy_assignment(self._cost[np.ix_(g, g)], self._exact[np.ix_(g, g)], exact)
                 perm[g[rows]] = g[cols]
         part_cd = np.empty(n)
         for j in range(n):
             i = perm[j]
-            # The matched predicted pose goes onto slot j's own points (as the official metric).
             cached = self._slot_of[i] == j
-            part_cd[j] = (
-                self._part_cd[i] if cached else self._chamfer(j, P.pose_to_matrix(self._poses[i]), j, j)
-            )
+            part_cd[j] = self._part_cd[i] if cached else clouds.chamfer(j, self._mats[i], j, gt[j])
         ok = part_cd <= PA_THRESHOLD
         summary: dict[str, Any] = {
             "assembly_id": asm.id,
