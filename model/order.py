@@ -1,0 +1,220 @@
+"""Manual-guided part permutation learning (the paper's Sec. 3.3 and its order loss).
+
+Part features ``f^P`` (PointNet) and step features ``g^I`` (patch tokens of each step's difference
+image, max-pooled over the K patches) are compared by a dot product divided by a temperature
+(0.75 in the authors' code). Training uses InfoNCE with batch-level negatives: one random
+member of every equivalence group of every manual in the mini-batch is paired with the step it
+is added in, and all the other sampled steps of the whole batch are its negatives. At
+inference the similarity matrix (optionally Sinkhorn-normalised) goes through Hungarian
+matching (scipy), which assigns every part a step.
+
+Multi-part manuals (one step per group of equivalent parts): the units compared with steps are
+the groups (mean of their members' features) and the similarity matrix is groups x steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
+from torch import nn
+
+from model.config import ModelConfig
+from model.encoders import PointNetEncoder, StepEncoder
+
+
+def encode_parts(encoder: nn.Module, points: torch.Tensor, part_mask: torch.Tensor) -> torch.Tensor:
+    """Run ``encoder`` on the real parts only and scatter back: ``(B, N, P, 3)`` -> ``(B, N, D)``.
+
+    Padded parts never enter the encoder, so they cannot leak into real parts (nor into
+    BatchNorm statistics) and their features are zero.
+    """
+    feats = encoder(points[part_mask])
+    out = feats.new_zeros(*part_mask.shape, feats.shape[-1])
+    out[part_mask] = feats
+    return out
+
+
+class OrderModel(nn.Module):
+    """Part and step encoders whose features are aligned by contrastive learning."""
+
+    def __init__(self, cfg: ModelConfig, pretrained: bool = True) -> None:
+        super().__init__()
+        self.part_encoder = PointNetEncoder(cfg.dim, cfg.pointnet_channels)
+        self.step_encoder = StepEncoder(cfg, pretrained)
+        self.temperature = cfg.order_temperature
+        self.multi_part = cfg.multi_part
+
+    def forward(
+        self, points: torch.Tensor, part_mask: torch.Tensor, images: torch.Tensor, step_mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Part features ``(B, N, D)`` and max-pooled step features ``(B, S, D)``.
+
+        Args:
+            points: ``(B, N, P, 3)`` canonical part points; ``part_mask (B, N)`` marks real parts.
+            images: ``(B, S, 1, H, W)`` step images in [0, 1]; ``step_mask (B, S)`` real steps.
+        """
+        parts = encode_parts(self.part_encoder, points, part_mask)
+        tokens = self.step_encoder(images, step_mask)
+        return parts, tokens.amax(dim=2)
+
+
+def unit_features(
+    part_feats: torch.Tensor, part_mask: torch.Tensor, group_ids: torch.Tensor, multi_part: bool
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The things matched to steps: parts, or (multi-part) groups of equivalent parts.
+
+    Args:
+        part_feats: ``(B, N, D)``; part_mask ``(B, N)``; group_ids ``(B, N)`` (-1 for padding).
+    Returns:
+        ``(unit_feats (B, U, D), unit_mask (B, U), unit_of_part (B, N))``; for parts ``U = N``
+        and ``unit_of_part`` is the identity; for groups a unit is the mean of its members.
+    """
+    b, n, _ = part_feats.shape
+    if not multi_part:
+        return part_feats, part_mask, torch.arange(n, device=part_feats.device).expand(b, n)
+    gid = group_ids.clamp_min(0)
+    m = int(group_ids.max().item()) + 1 if part_mask.any() else 1
+    onehot = F.one_hot(gid, m).to(part_feats.dtype) * part_mask[..., None]  # (B, N, M)
+    count = onehot.sum(dim=1)  # (B, M)
+    feats = torch.einsum("bnm,bnd->bmd", onehot, part_feats) / count.clamp_min(1)[..., None]
+    return feats, count > 0, gid
+
+
+def unit_steps(
+    part_steps: torch.Tensor, part_mask: torch.Tensor, unit_of_part: torch.Tensor, n_units: int
+) -> torch.Tensor:
+    """``(B, U)`` ground-truth step of each unit (-1 where the unit does not exist)."""
+    b = part_steps.shape[0]
+    out = torch.full((b, n_units), -1, dtype=torch.long, device=part_steps.device)
+    bi, pi = torch.nonzero(part_mask, as_tuple=True)
+    out[bi, unit_of_part[bi, pi]] = part_steps[bi, pi]
+    return out
+
+
+def sample_positive_pairs(
+    unit_mask: torch.Tensor, unit_groups: torch.Tensor, generator: torch.Generator | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One random unit per (manual, equivalence group) of the batch: ``(batch_idx, unit_idx)``.
+
+    Taking a single member per group keeps identical parts of one manual from being each
+    other's negatives (their features are the same, only their steps differ).
+    """
+    b, u = unit_mask.shape
+    keys = torch.rand(b, u, generator=generator, device="cpu").to(unit_mask.device)
+    keys = torch.where(unit_mask, keys, torch.full_like(keys, -1.0))
+    gid = torch.where(unit_mask, unit_groups, torch.full_like(unit_groups, -1))
+    n_groups = int(gid.max().item()) + 1 if unit_mask.any() else 0
+    bs, us = [], []
+    for g in range(n_groups):
+        member = gid == g  # (B, U)
+        has = member.any(dim=1)
+        pick = torch.where(member, keys, torch.full_like(keys, -2.0)).argmax(dim=1)
+        rows = torch.nonzero(has, as_tuple=True)[0]
+        bs.append(rows)
+        us.append(pick[rows])
+    if not bs:
+        empty = torch.zeros(0, dtype=torch.long, device=unit_mask.device)
+        return empty, empty
+    return torch.cat(bs), torch.cat(us)
+
+
+def info_nce_loss(
+    unit_feats: torch.Tensor,
+    step_feats: torch.Tensor,
+    unit_mask: torch.Tensor,
+    unit_step: torch.Tensor,
+    unit_groups: torch.Tensor,
+    temperature: float,
+    generator: torch.Generator | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The order loss: InfoNCE over pairs sampled across the whole mini-batch.
+
+    Args:
+        unit_feats: ``(B, U, D)``; step_feats ``(B, S, D)``; unit_mask ``(B, U)``;
+        unit_step: ``(B, U)`` ground-truth step of each unit; unit_groups ``(B, U)`` group ids.
+    Returns:
+        ``(loss, accuracy)``: the mean cross-entropy of each sampled part against all sampled
+        steps, and the fraction of parts whose own step scores highest.
+    """
+    bi, ui = sample_positive_pairs(unit_mask, unit_groups, generator)
+    f = unit_feats[bi, ui]  # (Q, D)
+    g = step_feats[bi, unit_step[bi, ui]]  # (Q, D)
+    logits = f @ g.T / temperature
+    target = torch.arange(len(f), device=f.device)
+    loss = F.cross_entropy(logits, target)
+    acc = (logits.argmax(dim=1) == target).float().mean()
+    return loss, acc
+
+
+def similarity(unit_feats: torch.Tensor, step_feats: torch.Tensor, temperature: float) -> torch.Tensor:
+    """``S = f^P (g^I)^T / tau``: ``(B, U, D)``, ``(B, S, D)`` -> ``(B, U, S)``."""
+    return unit_feats @ step_feats.transpose(1, 2) / temperature
+
+
+def sinkhorn(log_alpha: np.ndarray, iters: int) -> np.ndarray:
+    """Sinkhorn normalisation in the log domain: ``(U, S)`` scores -> ``(U, S)`` doubly stochastic."""
+    la = np.asarray(log_alpha, dtype=np.float64)
+    for _ in range(iters):
+        la = la - np.logaddexp.reduce(la, axis=1, keepdims=True)
+        la = la - np.logaddexp.reduce(la, axis=0, keepdims=True)
+    return np.exp(la)
+
+
+def assign_steps(sim: np.ndarray, sinkhorn_iters: int = 0) -> np.ndarray:
+    """Hungarian matching of units to steps maximising total similarity.
+
+    Args:
+        sim: ``(U, S)`` similarity of each unit to each step (``U <= S``).
+        sinkhorn_iters: if > 0, match on the Sinkhorn-normalised probabilities instead (in the
+            log domain Sinkhorn adds row and column constants, which cannot change the optimal
+            permutation; on probabilities it can, which is the paper's "w/ Sinkhorn" variant).
+    Returns:
+        ``(U,)`` step of each unit.
+    """
+    sim = np.asarray(sim, dtype=np.float64)
+    if sim.shape[0] > sim.shape[1]:
+        raise ValueError(f"more units ({sim.shape[0]}) than steps ({sim.shape[1]})")
+    score = sinkhorn(sim, sinkhorn_iters) if sinkhorn_iters > 0 else sim
+    rows, cols = linear_sum_assignment(score, maximize=True)
+    out = np.empty(sim.shape[0], dtype=np.int64)
+    out[rows] = cols
+    return out
+
+
+@torch.no_grad()
+def predict_steps(
+    model: OrderModel,
+    points: torch.Tensor,
+    part_mask: torch.Tensor,
+    group_ids: torch.Tensor,
+    images: torch.Tensor,
+    step_mask: torch.Tensor,
+    sinkhorn_iters: int = 0,
+) -> list[np.ndarray]:
+    """Predicted step of every part of every manual in the batch (a list of ``(N_b,)`` arrays).
+
+    In multi-part mode each group is assigned a step and all its members share it.
+    """
+    parts, steps = model(points, part_mask, images, step_mask)
+    units, umask, unit_of_part = unit_features(parts, part_mask, group_ids, model.multi_part)
+    sim = similarity(units, steps, model.temperature).cpu().numpy()
+    umask_np, smask_np = umask.cpu().numpy(), step_mask.cpu().numpy()
+    uop = unit_of_part.cpu().numpy()
+    out = []
+    for b in range(len(sim)):
+        u_idx = np.flatnonzero(umask_np[b])
+        s_idx = np.flatnonzero(smask_np[b])
+        unit_step = assign_steps(sim[b][np.ix_(u_idx, s_idx)], sinkhorn_iters)
+        step_of_unit = np.full(sim.shape[1], -1, dtype=np.int64)
+        step_of_unit[u_idx] = s_idx[unit_step]
+        n = int(part_mask[b].sum())
+        out.append(step_of_unit[uop[b, :n]])
+    return out
+
+
+def order_from_steps(part_steps: np.ndarray) -> list[int]:
+    """Placement sequence from each part's step (ties, as in multi-part steps, by part index)."""
+    steps = np.asarray(part_steps)
+    return [int(i) for i in np.lexsort((np.arange(len(steps)), steps))]

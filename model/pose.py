@@ -1,0 +1,185 @@
+"""Manual-guided part pose estimation (the paper's Sec. 3.4).
+
+- :func:`sinusoidal_encoding`: ``phi(x)`` with ``phi_2i = sin(x / tau^(2i/d))``, ``phi_2i+1 = cos``;
+  steps get ``phi(step index)``, parts ``phi(their predicted, in training ground-truth, step)``,
+  added to the features before the decoder.
+- :class:`DecoderLayer`: part self-attention with RoPE (positions = each part's step) -> cross-
+  attention from parts to all steps' patch tokens (N*K tokens, padding masked) -> MLP.
+- :class:`PoseModel`: PointNet + step encoder + L decoder layers + pose head predicting a
+  translation and a unit quaternion (wxyz) whose bias starts at the identity (1, 0, 0, 0).
+
+Without positional guidance (``use_pe=False``, the "w/o order" baseline) no step information
+enters the model: the decoder is then permutation-equivariant in the parts.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from model.config import ModelConfig
+from model.encoders import PointNetEncoder, StepEncoder
+from model.order import encode_parts
+
+
+def sinusoidal_encoding(positions: torch.Tensor, dim: int, temperature: float = 10000.0) -> torch.Tensor:
+    """Sinusoidal encodings ``(..., dim)`` of integer or real ``positions (...)``."""
+    half = dim // 2
+    freq = temperature ** (-torch.arange(half, device=positions.device, dtype=torch.float32) * 2.0 / dim)
+    angle = positions.to(torch.float32)[..., None] * freq
+    out = torch.zeros(*positions.shape, dim, device=positions.device)
+    out[..., 0 : 2 * half : 2] = torch.sin(angle)
+    out[..., 1 : 2 * half : 2] = torch.cos(angle)
+    return out
+
+
+def rope_tables(
+    positions: torch.Tensor, head_dim: int, base: float = 10000.0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(cos, sin)`` tables ``(B, 1, N, head_dim/2)`` for RoPE at ``positions (B, N)``."""
+    half = head_dim // 2
+    freq = base ** (-torch.arange(half, device=positions.device, dtype=torch.float32) / half)
+    angle = positions.to(torch.float32)[:, None, :, None] * freq
+    return torch.cos(angle), torch.sin(angle)
+
+
+def apply_rope(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """Rotate feature pairs ``(x_i, x_{i+h/2})`` of ``x (B, H, N, h)`` by the position angles."""
+    half = x.shape[-1] // 2
+    x1, x2 = x[..., :half], x[..., half:]
+    return torch.cat([x1 * cos - x2 * sin, x2 * cos + x1 * sin], dim=-1)
+
+
+class DecoderLayer(nn.Module):
+    """Pre-norm transformer decoder layer: RoPE self-attention, cross-attention, MLP."""
+
+    def __init__(self, dim: int, heads: int, mlp_ratio: float = 4.0, dropout: float = 0.0) -> None:
+        super().__init__()
+        self.heads = heads
+        self.dropout = dropout
+        self.norm1 = nn.LayerNorm(dim)
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj1 = nn.Linear(dim, dim)
+        self.norm2 = nn.LayerNorm(dim)
+        self.q = nn.Linear(dim, dim)
+        self.kv = nn.Linear(dim, 2 * dim)
+        self.proj2 = nn.Linear(dim, dim)
+        self.norm3 = nn.LayerNorm(dim)
+        hidden = int(dim * mlp_ratio)
+        self.mlp = nn.Sequential(
+            nn.Linear(dim, hidden), nn.GELU(), nn.Dropout(dropout), nn.Linear(hidden, dim)
+        )
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:
+        b, n, d = x.shape
+        return x.view(b, n, self.heads, d // self.heads).transpose(1, 2)
+
+    def _merge(self, x: torch.Tensor) -> torch.Tensor:
+        b, h, n, dh = x.shape
+        return x.transpose(1, 2).reshape(b, n, h * dh)
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        part_mask: torch.Tensor,
+        memory: torch.Tensor,
+        memory_mask: torch.Tensor,
+        rope: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """``x (B, N, D)`` parts, ``memory (B, T, D)`` step tokens; masks are True where real."""
+        p = self.dropout if self.training else 0.0
+        q, k, v = self.qkv(self.norm1(x)).chunk(3, dim=-1)
+        q, k, v = self._split(q), self._split(k), self._split(v)
+        if rope is not None:
+            q, k = apply_rope(q, *rope), apply_rope(k, *rope)
+        att = F.scaled_dot_product_attention(q, k, v, attn_mask=part_mask[:, None, None, :], dropout_p=p)
+        x = x + self.proj1(self._merge(att))
+        q = self._split(self.q(self.norm2(x)))
+        k, v = self.kv(memory).chunk(2, dim=-1)
+        att = F.scaled_dot_product_attention(
+            q, self._split(k), self._split(v), attn_mask=memory_mask[:, None, None, :], dropout_p=p
+        )
+        x = x + self.proj2(self._merge(att))
+        return x + self.mlp(self.norm3(x))
+
+
+class PoseHead(nn.Module):
+    """MLP to 7 numbers: translation and a normalised quaternion starting at the identity."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.hidden = nn.Linear(dim, dim)
+        self.out = nn.Linear(dim, 7)
+        with torch.no_grad():
+            self.out.weight.mul_(0.1)  # start close to the identity pose for every part
+            self.out.bias.copy_(torch.tensor([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(..., D)`` -> poses ``(..., 7)`` = ``[t, q/|q|]`` (wxyz)."""
+        y = self.out(F.relu(self.hidden(x)))
+        quat = F.normalize(y[..., 3:], dim=-1, eps=1e-8)
+        return torch.cat([y[..., :3], quat], dim=-1)
+
+
+class PoseModel(nn.Module):
+    """Manual-PA's pose network: parts attend to themselves and to the steps' patch tokens."""
+
+    def __init__(self, cfg: ModelConfig, pretrained: bool = True) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.part_encoder = PointNetEncoder(cfg.dim, cfg.pointnet_channels)
+        self.step_encoder = StepEncoder(cfg, pretrained)
+        self.instance = nn.Embedding(cfg.max_parts, cfg.dim) if cfg.instance_encoding else None
+        self.memory_norm = nn.LayerNorm(cfg.dim)
+        self.layers = nn.ModuleList(
+            DecoderLayer(cfg.dim, cfg.heads, cfg.mlp_ratio, cfg.dropout) for _ in range(cfg.layers)
+        )
+        self.norm = nn.LayerNorm(cfg.dim)
+        self.head = PoseHead(cfg.dim)
+
+    def forward(
+        self,
+        points: torch.Tensor,
+        part_mask: torch.Tensor,
+        images: torch.Tensor,
+        step_mask: torch.Tensor,
+        part_steps: torch.Tensor | None = None,
+        instance: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Predict poses ``(B, N, 7)`` (padded parts get a pose too; ignore it).
+
+        Args:
+            points: ``(B, N, P, 3)`` canonical part points; ``part_mask (B, N)`` real parts.
+            images: ``(B, S, 1, H, W)`` step images in [0, 1]; ``step_mask (B, S)`` real steps.
+            part_steps: ``(B, N)`` step of each part (needed when ``use_pe``).
+            instance: ``(B, N)`` index of each part inside its group (needed with instance encoding).
+        """
+        cfg = self.cfg
+        x = encode_parts(self.part_encoder, points, part_mask)
+        tokens = self.step_encoder(images, step_mask)  # (B, S, K, D)
+        b, s, k, d = tokens.shape
+        rope = None
+        if cfg.use_pe:
+            if part_steps is None:
+                raise ValueError("this model uses positional encodings: part_steps are required")
+            steps = part_steps.clamp_min(0)
+            x = x + sinusoidal_encoding(steps, d, cfg.pe_temperature) * part_mask[..., None]
+            step_pe = sinusoidal_encoding(torch.arange(s, device=tokens.device), d, cfg.pe_temperature)
+            tokens = tokens + step_pe[None, :, None, :]
+            if cfg.rope:
+                rope = rope_tables(steps, d // cfg.heads)
+        if self.instance is not None:
+            if instance is None:
+                raise ValueError("this model uses instance encodings: instance indices are required")
+            x = x + self.instance(instance.clamp(0, cfg.max_parts - 1)) * part_mask[..., None]
+        memory = self.memory_norm(tokens.reshape(b, s * k, d))
+        memory_mask = step_mask[:, :, None].expand(b, s, k).reshape(b, s * k)
+        for layer in self.layers:
+            x = layer(x, part_mask, memory, memory_mask, rope)
+        return self.head(self.norm(x))
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)

@@ -1,0 +1,172 @@
+"""Inference: predicted orders and poses for a dataset, written as the project's predictions file.
+
+``{"<id>": {"order": [part indices in placement sequence], "poses": [[tx,ty,tz,qw,qx,qy,qz], ...]}}``
+with poses in the dataset's part order, world frame (``order`` is omitted with ``--order none``).
+
+Order modes: ``predicted`` (the order model's Hungarian assignment feeds the positional
+encodings; the output order is the parts sorted by assigned step), ``gt`` (the manual's own
+steps: the upper bound) and ``none`` (a model trained without positional guidance).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from assembly_sim import atomic_io
+from assembly_sim import pose as P
+from assembly_sim.errors import UserError
+from model.config import RunConfig
+from model.data import Batch, collate, make_sample, manual_folder_name, render_hint
+from model.order import OrderModel, order_from_steps, predict_steps
+
+ORDER_MODES = ("predicted", "gt", "none")
+
+
+def default_order_mode(cfg: RunConfig) -> str:
+    """The natural order mode for a checkpoint's config."""
+    if not cfg.model.use_pe or cfg.model.conditioning == "final":
+        return "none"
+    return "predicted" if cfg.uses_order else "gt"
+
+
+def check_modes(
+    cfg: RunConfig, models: dict[str, nn.Module], order: str, conditioning: str, source: str
+) -> None:
+    """Raise :class:`UserError` when the requested modes do not fit the checkpoint."""
+    if order not in ORDER_MODES:
+        raise UserError(f"--order must be one of {', '.join(ORDER_MODES)}, got {order!r}")
+    if "pose" not in models:
+        raise UserError("checkpoint holds no pose model (train the pose stage first)", source)
+    if conditioning != cfg.model.conditioning:
+        raise UserError(
+            f"checkpoint was trained with --conditioning {cfg.model.conditioning}, not {conditioning}", source
+        )
+    uses_pe = cfg.model.use_pe and cfg.model.conditioning == "manual"
+    if order == "none" and uses_pe:
+        raise UserError("checkpoint was trained with order guidance; use --order predicted or gt", source)
+    if order != "none" and not uses_pe:
+        raise UserError("checkpoint was trained without order guidance; use --order none", source)
+    if order == "predicted" and "order" not in models:
+        raise UserError("checkpoint holds no order model; use --order gt", source)
+
+
+@torch.no_grad()
+def infer_batch(
+    cfg: RunConfig,
+    models: dict[str, nn.Module],
+    batch: Batch,
+    order: str,
+) -> tuple[list[np.ndarray] | None, torch.Tensor]:
+    """Steps (per manual; None for ``order="none"``) and poses ``(B, N, 7)`` of a batch."""
+    images = batch.float_images()
+    steps_list = None
+    input_steps = batch.gt_steps
+    if order == "predicted":
+        order_model: OrderModel = models["order"]
+        steps_list = predict_steps(
+            order_model,
+            batch.points,
+            batch.part_mask,
+            batch.group_ids,
+            images,
+            batch.step_mask,
+            cfg.model.sinkhorn_iters,
+        )
+        input_steps = torch.full_like(batch.gt_steps, -1)
+        for b, s in enumerate(steps_list):
+            input_steps[b, : len(s)] = torch.as_tensor(s, device=input_steps.device)
+    elif order == "gt":
+        steps_list = [batch.gt_steps[b, :n].cpu().numpy() for b, n in enumerate(batch.n_parts)]
+    poses = models["pose"](
+        batch.points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance
+    )
+    return steps_list, poses
+
+
+def poses_to_list(poses: np.ndarray) -> list[list[float]]:
+    """``(N, 7)`` poses as JSON-ready lists with unit, w >= 0 quaternions."""
+    poses = np.asarray(poses, dtype=np.float64)
+    out = np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
+    return [[float(v) for v in row] for row in out]
+
+
+def predict_dataset(
+    data: str | Path,
+    checkpoint: str | Path,
+    out: str | Path,
+    order: str | None = None,
+    conditioning: str | None = None,
+    device: str | None = None,
+    progress: bool = True,
+    threads: int | None = None,
+) -> dict[str, Any]:
+    """Predict every assembly of the dataset at ``data`` and write the predictions file ``out``.
+
+    Returns a summary: counts and latency per assembly in milliseconds (model only: order
+    model, Hungarian matching and pose model; reading the inputs is timed apart).
+    """
+    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.manual import Manual
+    from assembly_sim.manual.manual import MANUAL_JSON
+    from model.checkpoint import load_models
+
+    if threads:
+        torch.set_num_threads(threads)
+    dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    cfg, models = load_models(checkpoint, dev)
+    order = order or default_order_mode(cfg)
+    check_modes(cfg, models, order, conditioning or cfg.model.conditioning, str(checkpoint))
+    ds = load_dataset(data, max_parts=max(cfg.model.max_parts, 64))
+    if len(ds) == 0:
+        raise UserError("dataset has no assemblies", data)
+    sub = manual_folder_name(cfg)
+    for entry in ds.entries:
+        n = int(entry.get("n_parts", 0) or 0)
+        if n > cfg.model.max_parts:
+            raise UserError(
+                f"assembly {entry['id']} has {n} parts, more than the model's maximum {cfg.model.max_parts}",
+                data,
+            )
+    predictions: dict[str, Any] = {}
+    latencies, io_times = [], []
+    bar = tqdm(ds.ids, desc="predict", unit="asm", disable=not progress)
+    for assembly_id in bar:
+        t0 = time.perf_counter()
+        folder = ds.assembly_dir(assembly_id) / sub
+        if not (folder / MANUAL_JSON).exists():
+            raise UserError(f"no rendered manual ({sub}/); run '{render_hint(cfg)}' first", folder.parent)
+        asm = ds.get(assembly_id)
+        sample = make_sample(asm, Manual.load(folder), cfg, folder)
+        batch = collate([sample]).to(dev)
+        t1 = time.perf_counter()
+        steps, poses = infer_batch(cfg, models, batch, order)
+        if dev.type == "cuda":
+            torch.cuda.synchronize()
+        t2 = time.perf_counter()
+        io_times.append(t1 - t0)
+        latencies.append(t2 - t1)
+        entry: dict[str, Any] = {}
+        if steps is not None:
+            entry["order"] = order_from_steps(steps[0])
+        entry["poses"] = poses_to_list(poses[0, : asm.n_parts].cpu().numpy())
+        predictions[asm.id] = entry
+        bar.set_postfix(ms=f"{1e3 * latencies[-1]:.0f}")
+    atomic_io.write_json(out, predictions)
+    lat = np.asarray(latencies) * 1e3
+    return {
+        "assemblies": len(predictions),
+        "order": order,
+        "conditioning": cfg.model.conditioning,
+        "device": str(dev),
+        "latency_ms_mean": float(lat.mean()),
+        "latency_ms_median": float(np.median(lat)),
+        "latency_ms_max": float(lat.max()),
+        "input_ms_mean": float(np.mean(io_times) * 1e3),
+    }

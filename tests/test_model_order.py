@@ -1,0 +1,151 @@
+"""Order learning: pair sampling, InfoNCE, Sinkhorn/Hungarian, and learning a known permutation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from model.data import collate
+from model.order import (
+    OrderModel,
+    assign_steps,
+    info_nce_loss,
+    order_from_steps,
+    predict_steps,
+    sample_positive_pairs,
+    similarity,
+    sinkhorn,
+    unit_features,
+    unit_steps,
+)
+from tests.common import assert_close
+from tests.model_helpers import tiny_config
+
+
+def test_positive_pairs_take_one_member_per_group():
+    mask = torch.tensor([[True, True, True, True, False], [True, True, True, False, False]])
+    groups = torch.tensor([[0, 1, 1, 1, -1], [0, 0, 1, -1, -1]])
+    for seed in range(5):
+        bi, ui = sample_positive_pairs(mask, groups, torch.Generator().manual_seed(seed))
+        pairs = sorted(zip(bi.tolist(), groups[bi, ui].tolist(), strict=True))
+        assert pairs == [(0, 0), (0, 1), (1, 0), (1, 1)]
+        assert bool(mask[bi, ui].all())
+    picks = set()
+    for seed in range(30):
+        bi, ui = sample_positive_pairs(mask, groups, torch.Generator().manual_seed(seed))
+        picks |= {int(u) for b, u in zip(bi, ui, strict=True) if b == 0 and groups[0, u] == 1}
+    assert picks == {1, 2, 3}  # every member of the 3-leg group gets sampled
+
+
+def test_info_nce_prefers_aligned_features():
+    torch.manual_seed(0)
+    f = torch.randn(2, 3, 8)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    groups = torch.arange(3).expand(2, 3)
+    steps = torch.tensor([[2, 0, 1], [1, 2, 0]])
+    aligned = torch.zeros(2, 3, 8)
+    for b in range(2):
+        aligned[b, steps[b]] = f[b] * 5
+    good, acc = info_nce_loss(f * 5, aligned, mask, steps, groups, 0.75)
+    bad, _ = info_nce_loss(f * 5, torch.randn(2, 3, 8), mask, steps, groups, 0.75)
+    assert float(good) < float(bad)
+    assert float(acc) == 1.0
+
+
+def test_sinkhorn_and_hungarian():
+    rng = np.random.default_rng(0)
+    sim = rng.normal(size=(6, 6))
+    p = sinkhorn(sim, 50)
+    assert_close(p.sum(0), np.ones(6), atol=1e-6)
+    assert_close(p.sum(1), np.ones(6), atol=1e-6)
+    perm = rng.permutation(6)
+    sim = np.full((6, 6), -1.0)
+    sim[np.arange(6), perm] = 3.0
+    assert assign_steps(sim).tolist() == perm.tolist()
+    assert assign_steps(sim, sinkhorn_iters=5).tolist() == perm.tolist()
+    assert order_from_steps(np.array([2, 0, 1])) == [1, 2, 0]
+    assert order_from_steps(np.array([1, 0, 1, 0])) == [1, 3, 0, 2]  # multi-part ties by index
+    with pytest.raises(ValueError):
+        assign_steps(np.zeros((3, 2)))
+
+
+def test_group_units_for_multi_part():
+    feats = torch.tensor([[[1.0, 0.0], [3.0, 0.0], [0.0, 2.0], [9.0, 9.0]]])
+    mask = torch.tensor([[True, True, True, False]])
+    gid = torch.tensor([[0, 0, 1, -1]])
+    units, umask, uop = unit_features(feats, mask, gid, multi_part=True)
+    assert_close(units[0], [[2.0, 0.0], [0.0, 2.0]])
+    assert umask.tolist() == [[True, True]]
+    assert unit_steps(torch.tensor([[1, 1, 0, -1]]), mask, uop, 2).tolist() == [[1, 0]]
+
+
+def _class_samples(rng: np.random.Generator, n_manuals: int, size: int) -> list[dict]:
+    """Manuals whose parts (boxes of class-specific proportions) each show up as a class-specific
+    blob in their step's difference image: learning the order means matching the two."""
+    classes = 6
+    dims = np.array(
+        [
+            [0.4, 0.05, 0.05],
+            [0.05, 0.4, 0.05],
+            [0.05, 0.05, 0.4],
+            [0.3, 0.3, 0.02],
+            [0.02, 0.3, 0.3],
+            [0.15, 0.15, 0.15],
+        ]
+    )
+    out = []
+    for k in range(n_manuals):
+        n = int(rng.integers(3, classes + 1))
+        cls = rng.permutation(classes)[:n]
+        pts = (rng.random((n, 64, 3)) - 0.5) * dims[cls][:, None, :]
+        steps = rng.permutation(n)
+        images = np.zeros((n, size, size), np.uint8)
+        cell = size // 3
+        for i in range(n):
+            r, c = divmod(int(cls[i]), 3)
+            images[steps[i], r * cell : (r + 1) * cell, c * cell : (c + 1) * cell] = 255
+        out.append(
+            {
+                "id": np.array(f"m{k}"),
+                "category": np.array("syn"),
+                "points": pts.astype(np.float32),
+                "poses": np.tile([0, 0, 0, 1, 0, 0, 0], (n, 1)).astype(np.float32),
+                "group_ids": np.arange(n),
+                "order": np.argsort(steps),
+                "part_steps": steps.astype(np.int64),
+                "images": images,
+            }
+        )
+    return out
+
+
+def test_order_model_recovers_a_known_permutation():
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    model = OrderModel(cfg.model)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    rng = np.random.default_rng(0)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(60):
+        batch = collate(_class_samples(rng, 8, cfg.model.image_size))
+        parts, steps = model(batch.points, batch.part_mask, batch.float_images(), batch.step_mask)
+        loss, _ = info_nce_loss(
+            parts, steps, batch.part_mask, batch.gt_steps, batch.group_ids, model.temperature, gen
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    test = collate(_class_samples(np.random.default_rng(123), 16, cfg.model.image_size))
+    pred = predict_steps(
+        model, test.points, test.part_mask, test.group_ids, test.float_images(), test.step_mask
+    )
+    acc = np.mean([np.mean(p == test.gt_steps[b, : len(p)].numpy()) for b, p in enumerate(pred)])
+    assert acc >= 0.95, acc
+    parts, steps = model(test.points, test.part_mask, test.float_images(), test.step_mask)
+    assert similarity(parts, steps, model.temperature).shape == (
+        16,
+        test.part_mask.shape[1],
+        test.step_mask.shape[1],
+    )

@@ -1,0 +1,108 @@
+"""``assembly-sim train`` + ``predict`` end to end on a tiny dataset, and predict's user errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from assembly_sim import pose as P
+from assembly_sim.cli import main
+from assembly_sim.datasets.folder import load_dataset
+from assembly_sim.metrics.assembly_metrics import assembly_metrics
+from model.checkpoint import build_models, save_checkpoint
+from model.predict import predict_dataset
+from tests.model_helpers import tiny_config, write_box_dataset
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("predict")
+    data = write_box_dataset(root / "data")
+    run = root / "run"
+    rc = main(
+        [
+            "train",
+            "--config",
+            "tiny",
+            "--data",
+            str(data),
+            "--out",
+            str(run),
+            "--no-progress",
+            "--cache",
+            str(root / "cache"),
+        ]
+    )
+    assert rc == 0
+    return data, run / "model.safetensors", root
+
+
+def test_predictions_file_follows_the_contract(trained, capsys):
+    data, ckpt, root = trained
+    out = root / "pred.json"
+    assert main(["predict", str(data), "--checkpoint", str(ckpt), "--out", str(out), "--no-progress"]) == 0
+    assert "latency per assembly" in capsys.readouterr().out
+    preds = json.loads(out.read_text())
+    ds = load_dataset(data)
+    assert sorted(preds) == sorted(ds.ids)
+    for asm in ds:
+        entry = preds[asm.id]
+        assert sorted(entry["order"]) == list(range(asm.n_parts))
+        poses = np.asarray(entry["poses"])
+        assert P.validate_poses(poses, asm.n_parts) is None
+        metrics = assembly_metrics(asm, poses, entry["order"])  # the evaluator accepts it
+        assert 0.0 <= metrics["pa"] <= 1.0
+
+
+def test_gt_order_mode_outputs_the_manual_order(trained):
+    data, ckpt, root = trained
+    summary = predict_dataset(data, ckpt, root / "gt.json", order="gt", progress=False)
+    assert summary["order"] == "gt" and summary["latency_ms_mean"] > 0
+    preds = json.loads((root / "gt.json").read_text())
+    for asm in load_dataset(data):
+        assert preds[asm.id]["order"] == list(asm.order)
+
+
+def test_predict_user_errors(trained, tmp_path, capsys):
+    data, ckpt, root = trained
+    args = [
+        "predict",
+        str(data),
+        "--checkpoint",
+        str(ckpt),
+        "--out",
+        str(tmp_path / "p.json"),
+        "--no-progress",
+    ]
+    assert main([*args, "--order", "none"]) == 2
+    assert main([*args, "--conditioning", "final"]) == 2
+    raw = write_box_dataset(tmp_path / "raw", render=False)
+    assert (
+        main(
+            [
+                "predict",
+                str(raw),
+                "--checkpoint",
+                str(ckpt),
+                "--out",
+                str(tmp_path / "q.json"),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
+    assert main(["predict", str(data), "--checkpoint", str(data / "index.json"), "--out", "x.json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and all(line.startswith("assembly-sim predict: error:") for line in err)
+    assert "order guidance" in err[0] and "conditioning" in err[1] and "assembly-sim render" in err[2]
+    small = tiny_config(max_parts=3)
+    save_checkpoint(tmp_path / "small.safetensors", small, build_models(small))
+    with pytest.raises(Exception, match="maximum"):
+        predict_dataset(data, tmp_path / "small.safetensors", tmp_path / "r.json", progress=False)
+    baseline = tiny_config(use_pe=False, rope=False, order_model=False, instance_encoding=True)
+    save_checkpoint(tmp_path / "noorder.safetensors", baseline, build_models(baseline))
+    s = predict_dataset(data, tmp_path / "noorder.safetensors", tmp_path / "n.json", progress=False)
+    assert s["order"] == "none"
+    assert all("order" not in v for v in json.loads((tmp_path / "n.json").read_text()).values())

@@ -1,0 +1,95 @@
+"""Training: a step lowers the loss, learning-rate schedule, exact resume, run-folder rules."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import torch
+
+from assembly_sim.errors import UserError
+from model.checkpoint import build_models, load_state, read_checkpoint
+from model.config import TrainConfig
+from model.train import learning_rate, order_step, pose_step, run_training
+from tests.model_helpers import state_equal, synthetic_batch, tiny_config, write_box_dataset
+
+
+@pytest.fixture(scope="module")
+def box_data(tmp_path_factory):
+    return write_box_dataset(tmp_path_factory.mktemp("boxes"))
+
+
+@pytest.mark.parametrize("stage", ["order", "pose"])
+def test_training_steps_lower_the_loss(stage):
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    model = build_models(cfg)[stage]
+    batch = synthetic_batch([3, 5, 8, 4], cfg)
+    step = order_step if stage == "order" else pose_step
+    opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    losses = []
+    for k in range(25):
+        out = step(model, batch, cfg, torch.Generator().manual_seed(k))
+        opt.zero_grad()
+        out["loss"].backward()
+        opt.step()
+        losses.append(float(out["loss"].detach()))
+    assert sum(losses[-5:]) / 5 < 0.7 * sum(losses[:5]) / 5, losses
+
+
+def test_learning_rate_schedules():
+    t = TrainConfig(epochs=10, lr=1.0, warmup_epochs=1, schedule="cosine")
+    assert learning_rate(t, 0, 10) == pytest.approx(0.1)
+    assert learning_rate(t, 9, 10) == pytest.approx(1.0)
+    assert learning_rate(t, 99, 10) == pytest.approx(0.01, abs=1e-3)
+    s = TrainConfig(epochs=20, lr=1.0, warmup_epochs=0, schedule="step", step_size=5, gamma=0.5)
+    assert [learning_rate(s, e * 4, 4) for e in (0, 4, 5, 10)] == pytest.approx([1.0, 1.0, 0.5, 0.25])
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(f)]
+
+
+def test_resume_continues_exactly(box_data, tmp_path):
+    kw = dict(cache=tmp_path / "cache", progress=False)
+    full = run_training("tiny", box_data, tmp_path / "full", **kw)
+    assert full["order"]["epoch"] == 2 and full["pose"]["epoch"] == 2
+    part = tmp_path / "part"
+    first = run_training("tiny", box_data, part, stop_after_epochs=1, **kw)
+    assert first["order"]["epoch"] == 1 and "pose" not in first  # pose waits for the finished order model
+    run_training(None, box_data, part, resume=True, stop_after_epochs=1, **kw)
+    run_training(None, box_data, part, resume=True, **kw)
+    for stage in ("order", "pose"):
+        a, b = load_state(tmp_path / "full" / stage / "state.pt"), load_state(part / stage / "state.pt")
+        assert a["epoch"] == b["epoch"] == 2
+        assert state_equal(a["model"], b["model"]), stage
+        assert _rows(tmp_path / "full" / stage / "log.csv") == _rows(part / stage / "log.csv")
+    cfg_a, states_a = read_checkpoint(tmp_path / "full" / "model.safetensors")
+    cfg_b, states_b = read_checkpoint(part / "model.safetensors")
+    assert cfg_a == cfg_b and states_a.keys() == states_b.keys() == {"order", "pose"}
+    assert all(state_equal(states_a[k], states_b[k]) for k in states_a)
+
+
+def test_run_folder_rules(box_data, tmp_path):
+    kw = dict(cache=tmp_path / "cache", progress=False)
+    run = tmp_path / "run"
+    run_training("tiny", box_data, run, stage="order", **kw)
+    with pytest.raises(UserError, match="--resume"):
+        run_training("tiny", box_data, run, stage="order", **kw)
+    with pytest.raises(UserError, match="config differs"):
+        run_training("tiny", box_data, run, resume=True, overrides=["model.dim=64"], **kw)
+    summary = run_training("tiny", box_data, run, stage="pose", **kw)  # the second stage needs no --resume
+    assert summary["pose"]["epoch"] == 2
+    with pytest.raises(UserError, match="--config is required"):
+        run_training(None, box_data, tmp_path / "fresh", **kw)
+    with pytest.raises(UserError, match="unknown key"):
+        run_training("tiny", box_data, tmp_path / "x", overrides=["model.dimension=3"], **kw)
+    with pytest.raises(UserError, match="one of"):
+        run_training("tiny", box_data, tmp_path / "y", overrides=["model.conditioning=video"], **kw)
+
+
+def test_dataset_without_manuals_is_a_user_error(tmp_path):
+    data = write_box_dataset(tmp_path / "raw", render=False)
+    with pytest.raises(UserError, match="assembly-sim render"):
+        run_training("tiny", data, tmp_path / "run", cache=tmp_path / "cache", progress=False)
