@@ -1,0 +1,135 @@
+"""Furniture components shared by several templates: legs, seats, backs, arms, carcasses.
+
+All coordinates are metres in the assembled frame: Z up, the front faces -Y, the floor is z = 0.
+Each function places parts with flush, face-to-face joints and returns their indices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from assembly_sim.datasets.procedural.builder import Builder
+from assembly_sim.geometry import primitives as prim
+
+LEG_STYLES = ("box", "tapered", "round", "turned")
+# Legs with flat vertical faces all the way down, so stretchers can butt against them.
+FLAT_LEG_STYLES = ("box",)
+
+
+def leg_shape(
+    style: str, width: float, depth: float, height: float, taper: float = 0.7, straight: float = 0.0
+) -> prim.Mesh:
+    """A leg centred at the origin: ``box``, ``tapered`` (narrowing down), ``round`` or ``turned`` (cone).
+
+    ``straight`` keeps the top of a tapered leg untapered (for aprons); round legs use ``width`` as diameter.
+    """
+    if style == "box":
+        return prim.box((width, depth, height))
+    if style == "tapered":
+        return prim.tapered_box((width, depth), height, taper, straight)
+    if style == "round":
+        return prim.cylinder(width / 2, height, segments=16)
+    if style == "turned":
+        return prim.cone_frustum(width / 2 * taper, width / 2, height, segments=16)
+    raise ValueError(f"unknown leg style {style!r}")
+
+
+def four(
+    b: Builder, shape: prim.Mesh, label: str, x: float, y: float, z: float, joins: list[int]
+) -> list[int]:
+    """Place ``shape`` at ``(+-x, +-y, z)`` (front pair first) and return the four indices."""
+    return [b.add(shape, label, at=(sx * x, sy * y, z), joins=joins) for sy in (-1, 1) for sx in (-1, 1)]
+
+
+def slab(width: float, depth: float, height: float, corner: float = 0.0) -> prim.Mesh:
+    """A horizontal slab centred at the origin, with rounded vertical edges when ``corner > 0``."""
+    if corner > 0:
+        return prim.rounded_slab((width, depth, height), corner)
+    return prim.box((width, depth, height))
+
+
+@dataclass
+class Carcass:
+    """Indices and inner space of a cabinet body built by :func:`carcass`.
+
+    The inner space is ``x in [-x_in, x_in]``, ``z in [z_lo, z_hi]``, ``y in [-depth/2, y_back]``
+    (``y_back`` is the back panel's front face, or the rear edge when there is no back).
+    """
+
+    sides: list[int]
+    top: int
+    bottom: int
+    back: int | None
+    base: list[int]
+    x_in: float
+    z_lo: float
+    z_hi: float
+    y_back: float
+    z_front_lo: float
+
+
+def carcass(
+    b: Builder,
+    width: float,
+    depth: float,
+    height: float,
+    t: float,
+    back_t: float,
+    base: str,
+    base_height: float,
+    leg_width: float,
+    top_overhang: float = 0.0,
+    kick_setback: float = 0.0,
+) -> Carcass:
+    """A cabinet body: two sides, top, bottom, optional back panel and a base.
+
+    Args:
+        width, depth, height: outer size (the top may overhang the sides by ``top_overhang`` in x).
+        t: panel thickness; ``back_t``: back panel thickness (0 for no back).
+        base: ``"floor"`` (sides stand on the floor, bottom between them at the floor),
+            ``"plinth"`` (bottom raised by ``base_height`` on a set-back kick board) or
+            ``"legs"`` (four legs of ``leg_width`` and ``base_height`` under a full-size bottom).
+    """
+    w2, d2 = width / 2, depth / 2
+    y_back = d2 - back_t
+    body_d = y_back + d2
+    yc = (y_back - d2) / 2
+    top = b.add(prim.box((width + 2 * top_overhang, depth, t)), "top", at=(0, 0, height - t / 2))
+    base_parts: list[int] = []
+    if base == "legs":
+        zb = base_height
+        bottom = b.add(prim.box((width, depth, t)), "bottom", at=(0, 0, zb + t / 2))
+        leg = prim.box((leg_width, leg_width * 0.93, base_height))
+        inset = leg_width * 0.25
+        base_parts = four(
+            b, leg, "leg", w2 - inset - leg_width / 2, d2 - inset - leg_width / 2, zb / 2, [bottom]
+        )
+        side_z0 = zb + t
+        z_lo, z_front_lo = zb + t, zb
+    else:
+        zb = base_height if base == "plinth" else 0.0
+        side_z0 = 0.0
+        bottom = b.add(prim.box((width - 2 * t, body_d, t)), "bottom", at=(0, yc, zb + t / 2))
+        z_lo, z_front_lo = zb + t, zb
+    side_h = height - t - side_z0
+    side = prim.box((t, body_d, side_h))
+    sides = [
+        b.add(side, "side", at=(sx * (w2 - t / 2), yc, side_z0 + side_h / 2), joins=[top]) for sx in (-1, 1)
+    ]
+    for s in sides:
+        b.join(s, bottom)
+    if base == "plinth":
+        kick = prim.box((width - 2 * t, t, base_height))
+        k = b.add(kick, "plinth", at=(0, -d2 + kick_setback + t / 2, base_height / 2), joins=[bottom, *sides])
+        base_parts.append(k)
+    back = None
+    if back_t > 0:
+        back_z0 = side_z0 if base == "legs" else 0.0
+        back_h = height - t - back_z0
+        back = b.add(
+            prim.box((width, back_t, back_h)),
+            "back",
+            at=(0, d2 - back_t / 2, back_z0 + back_h / 2),
+            joins=[top, bottom, *sides],
+        )
+    return Carcass(sides, top, bottom, back, base_parts, w2 - t, z_lo, height - t, y_back, z_front_lo)
