@@ -1,0 +1,13 @@
+"""Physics validation: is a posed assembly physically plausible?
+
+- :mod:`~assembly_sim.physics.collision`: CoACD convex decomposition, content-addressed hull cache.
+- :mod:`~assembly_sim.physics.shape`: per-part derived collision data (FCL geometry, mass properties).
+- :mod:`~assembly_sim.physics.proximity`: broadphase + narrowphase hull distances (python-fcl).
+- :mod:`~assembly_sim.physics.interpenetration`: penetration depth and overlap fraction per part pair.
+- :mod:`~assembly_sim.physics.contact`: contact graph; connected and rooted.
+- :mod:`~assembly_sim.physics.scene`: the PyBullet world of compound bodies.
+- :mod:`~assembly_sim.physics.stability`: welded and free gravity settling.
+- :mod:`~assembly_sim.physics.judge`: one call producing the physics record P.
+
+Nothing is imported here, so ``import assembly_sim.physics`` stays light.
+"""
