@@ -37,8 +37,19 @@ def test_sb3_checker_passes_on_flattened_vectors(env_id):
         sb3_check_env(env, warn=True)
 
 
+@pytest.fixture
+def one_torch_thread():
+    """PPO's small networks gain nothing from threads, and on a shared machine they cost 10x."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.mark.parametrize("env_id", envs.ENV_IDS)
-def test_ppo_multi_input_policy_trains_a_few_hundred_steps(env_id):
+def test_ppo_multi_input_policy_trains_a_few_hundred_steps(env_id, one_torch_thread):
     env = make(env_id)
     model = PPO(
         "MultiInputPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu", verbose=0
