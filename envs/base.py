@@ -1,18 +1,19 @@
 """The sequential-assembly base env: one furniture per episode, one part placed per step.
 
 Built in the ManiSkill style: the expensive per-furniture work (manual diagrams, padded point
-clouds, k-d trees, collision hulls) happens once in :meth:`SequentialAssemblyEnv._load_scene`
+clouds, k-d trees; collision hulls on the first physics step) happens once in :meth:`SequentialAssemblyEnv._load_scene`
 and is cached across episodes; :meth:`_initialize_episode` only clears the placement state, and
 :meth:`evaluate` produces the per-step figures that feed ``info`` and the reward. Subclasses
 choose which part an action places (:meth:`_select_part`) and what the observation holds
 (:meth:`_observation_spaces` / :meth:`_get_obs`).
 
 Geometry (group-aware, decided here): when a part is placed it *claims* the ground-truth slot of
-its equivalence group, among the slots no earlier placement has claimed, with the smallest
-chamfer distance ``CD(T X_i, T_j X_j)`` (the matching cost of :mod:`assembly_sim.metrics`); the
-step's part CD is ``CD(T X_j, T_j X_j)`` against that slot. The episode's PA/SR at the end use
-the official Hungarian matching over the whole assembly, computed from the same exact distances
-(so they equal :func:`assembly_sim.metrics.assembly_metrics` without its cost).
+its equivalence group, among the slots no earlier placement has claimed, that looks closest by
+the matching cost ``CD(T X_i, T_j X_j)`` of :mod:`assembly_sim.metrics` (a fast estimate, see
+:mod:`envs.matching`); the step's part CD is the exact ``CD(T X_j, T_j X_j)`` against that slot.
+The episode's PA/SR at the end use the official Hungarian matching over the whole assembly on
+exact distances (so they equal :func:`assembly_sim.metrics.assembly_metrics`), computing only
+the distances the assignment needs.
 
 Physics: placed parts stay where the agent put them (each step's check rebuilds the partial
 assembly from the commanded poses, which is deterministic; settled poses are reported, not
