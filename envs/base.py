@@ -1,8 +1,9 @@
 """The sequential-assembly base env: one furniture per episode, one part placed per step.
 
 Built in the ManiSkill style: the expensive per-furniture work (manual diagrams, padded point
-clouds, k-d trees; collision hulls on the first physics step) happens once in :meth:`SequentialAssemblyEnv._load_scene`
-and is cached across episodes; :meth:`_initialize_episode` only clears the placement state, and
+clouds, k-d trees; collision hulls on the first physics step) happens once in
+:meth:`SequentialAssemblyEnv._load_scene` and is cached across episodes;
+:meth:`_initialize_episode` only clears the placement state, and
 :meth:`evaluate` produces the per-step figures that feed ``info`` and the reward. Subclasses
 choose which part an action places (:meth:`_select_part`) and what the observation holds
 (:meth:`_observation_spaces` / :meth:`_get_obs`).
