@@ -26,9 +26,10 @@ def draw(ax, d: procedural.Design) -> None:
     """Draw a design's parts on a 3D axis with equal scaling."""
     cmap = plt.get_cmap("tab20")
     allv = np.concatenate([v for v, _ in d.meshes])
-    for i, (v, f) in enumerate(d.meshes):
-        poly = Poly3DCollection(v[f], facecolor=cmap(i % 20), edgecolor=(0, 0, 0, 0.35), linewidth=0.2)
-        ax.add_collection3d(poly)
+    # One collection for all faces, so matplotlib depth-sorts faces across parts, not whole parts.
+    tris = np.concatenate([v[f] for v, f in d.meshes])
+    colours = np.concatenate([np.tile(cmap(i % 20), (len(f), 1)) for i, (_, f) in enumerate(d.meshes)])
+    ax.add_collection3d(Poly3DCollection(tris, facecolor=colours, edgecolor=(0, 0, 0, 0.3), linewidth=0.15))
     lo, hi = allv.min(axis=0), allv.max(axis=0)
     c, r = (lo + hi) / 2, (hi - lo).max() / 2
     ax.set_xlim(c[0] - r, c[0] + r)

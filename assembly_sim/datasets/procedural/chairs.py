@@ -15,6 +15,7 @@ from assembly_sim.datasets.procedural.components import LEG_STYLES, four, leg_sh
 from assembly_sim.geometry import primitives as prim
 
 TILT_MAX = np.deg2rad(12.0)
+Range = tuple[float, float]
 
 
 @dataclass
@@ -30,7 +31,12 @@ class _Chair:
     clear: float
 
 
-def _dims(rng: np.random.Generator, width=(0.40, 0.56), depth=(0.38, 0.52), seat=(0.42, 0.50)) -> _Chair:
+def _dims(
+    rng: np.random.Generator,
+    width: Range = (0.40, 0.56),
+    depth: Range = (0.38, 0.52),
+    seat: Range = (0.42, 0.50),
+) -> _Chair:
     W, D, Hs = rng.uniform(*width), rng.uniform(*depth), rng.uniform(*seat)
     Hb = rng.uniform(0.32, 0.52)
     tmin = min_thickness(W, D + 0.1, Hs + Hb)

@@ -34,7 +34,12 @@ class _Storage:
 
 
 def _dims(
-    rng: np.random.Generator, width, depth, height, t=(0.016, 0.025), t_factor: float = 1.0
+    rng: np.random.Generator,
+    width: tuple[float, float],
+    depth: tuple[float, float],
+    height: tuple[float, float],
+    t: tuple[float, float] = (0.016, 0.025),
+    t_factor: float = 1.0,
 ) -> _Storage:
     W, D, H = rng.uniform(*width), rng.uniform(*depth), rng.uniform(*height)
     tmin = min_thickness(W, D, H)
@@ -71,7 +76,13 @@ def _shelves(
 
 
 def _doors(
-    b: Builder, rng: np.random.Generator, c: _Storage, body: Carcass, n: int, handles: bool, handle_h: tuple
+    b: Builder,
+    rng: np.random.Generator,
+    c: _Storage,
+    body: Carcass,
+    n: int,
+    handles: bool,
+    handle_h: tuple[float, float],
 ) -> None:
     """``n`` (1 or 2) overlay doors on the front, with optional vertical bar handles near the opening edge."""
     td = max(rng.uniform(0.016, 0.025), c.tmin)

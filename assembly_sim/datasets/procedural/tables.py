@@ -30,9 +30,9 @@ class _Table:
 
 def _dims(
     rng: np.random.Generator,
-    width=(0.8, 1.6),
-    depth_ratio=(0.5, 0.8),
-    height=(0.45, 0.78),
+    width: tuple[float, float] = (0.8, 1.6),
+    depth_ratio: tuple[float, float] = (0.5, 0.8),
+    height: tuple[float, float] = (0.45, 0.78),
     round_top: bool = False,
 ) -> _Table:
     W = rng.uniform(*width)
