@@ -8,7 +8,7 @@ Equivalent parts (legs, slats, doors) are one canonical mesh placed several time
 
 >>> asm = generate("chair", 42)            # doctest: +SKIP
 >>> asm.id, asm.metadata["template"]        # doctest: +SKIP
-('chair_000042', 'swivel')
+('chair_000042', 'stretcher')
 
 Everything is deterministic for a given ``(category, seed, max_parts, template)``.
 """
