@@ -47,6 +47,7 @@ class ModelConfig:
         max_parts: the most parts (and steps) an input may have.
         order_model: train and use the permutation-learning model.
         order_temperature: tau of the order similarity and InfoNCE loss.
+        order_normalize: L2-normalise part and step features first (cosine similarity).
         sinkhorn_iters: Sinkhorn normalisation iterations before Hungarian matching (0: none).
     """
 
@@ -72,6 +73,7 @@ class ModelConfig:
     max_parts: int = 20
     order_model: bool = True
     order_temperature: float = 0.75
+    order_normalize: bool = False
     sinkhorn_iters: int = 0
 
 

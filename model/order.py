@@ -2,7 +2,8 @@
 
 Part features ``f^P`` (PointNet) and step features ``g^I`` (patch tokens of each step's difference
 image, max-pooled over the K patches) are compared by a dot product divided by a temperature
-(0.75 in the authors' code). Training uses InfoNCE with batch-level negatives: one random
+(0.75 in the authors' code; ``order_normalize`` makes it a cosine similarity, which keeps the
+logits bounded when training from scratch). Training uses InfoNCE with batch-level negatives: one random
 member of every equivalence group of every manual in the mini-batch is paired with the step it
 is added in, and all the other sampled steps of the whole batch are its negatives. At
 inference the similarity matrix (optionally Sinkhorn-normalised) goes through Hungarian
@@ -45,6 +46,7 @@ class OrderModel(nn.Module):
         self.step_encoder = StepEncoder(cfg, pretrained)
         self.temperature = cfg.order_temperature
         self.multi_part = cfg.multi_part
+        self.normalize = cfg.order_normalize
 
     def forward(
         self, points: torch.Tensor, part_mask: torch.Tensor, images: torch.Tensor, step_mask: torch.Tensor
@@ -56,8 +58,10 @@ class OrderModel(nn.Module):
             images: ``(B, S, 1, H, W)`` step images in [0, 1]; ``step_mask (B, S)`` real steps.
         """
         parts = encode_parts(self.part_encoder, points, part_mask)
-        tokens = self.step_encoder(images, step_mask)
-        return parts, tokens.amax(dim=2)
+        steps = self.step_encoder(images, step_mask).amax(dim=2)
+        if self.normalize:
+            parts, steps = F.normalize(parts, dim=-1), F.normalize(steps, dim=-1)
+        return parts, steps
 
 
 def unit_features(
@@ -120,6 +124,19 @@ def sample_positive_pairs(
     return torch.cat(bs), torch.cat(us)
 
 
+def info_nce(f: torch.Tensor, g: torch.Tensor, temperature: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """InfoNCE of paired features ``f (Q, D)``, ``g (Q, D)``: pair q is positive, every other g a negative.
+
+    Returns ``(loss, accuracy)``: the mean cross-entropy of each ``f_q`` against all ``g`` and the
+    fraction of ``f_q`` whose own ``g_q`` scores highest.
+    """
+    logits = f @ g.T / temperature
+    target = torch.arange(len(f), device=f.device)
+    loss = F.cross_entropy(logits, target)
+    acc = (logits.argmax(dim=1) == target).float().mean()
+    return loss, acc
+
+
 def info_nce_loss(
     unit_feats: torch.Tensor,
     step_feats: torch.Tensor,
@@ -135,17 +152,10 @@ def info_nce_loss(
         unit_feats: ``(B, U, D)``; step_feats ``(B, S, D)``; unit_mask ``(B, U)``;
         unit_step: ``(B, U)`` ground-truth step of each unit; unit_groups ``(B, U)`` group ids.
     Returns:
-        ``(loss, accuracy)``: the mean cross-entropy of each sampled part against all sampled
-        steps, and the fraction of parts whose own step scores highest.
+        ``(loss, accuracy)`` of :func:`info_nce` on one sampled unit per group of every manual.
     """
     bi, ui = sample_positive_pairs(unit_mask, unit_groups, generator)
-    f = unit_feats[bi, ui]  # (Q, D)
-    g = step_feats[bi, unit_step[bi, ui]]  # (Q, D)
-    logits = f @ g.T / temperature
-    target = torch.arange(len(f), device=f.device)
-    loss = F.cross_entropy(logits, target)
-    acc = (logits.argmax(dim=1) == target).float().mean()
-    return loss, acc
+    return info_nce(unit_feats[bi, ui], step_feats[bi, unit_step[bi, ui]], temperature)
 
 
 def similarity(unit_feats: torch.Tensor, step_feats: torch.Tensor, temperature: float) -> torch.Tensor:
@@ -210,7 +220,24 @@ def predict_steps(
         step_of_unit = np.full(sim.shape[1], -1, dtype=np.int64)
         step_of_unit[u_idx] = s_idx[unit_step]
         n = int(part_mask[b].sum())
-        out.append(step_of_unit[uop[b, :n]])
+        steps = step_of_unit[uop[b, :n]]
+        if not model.multi_part:
+            steps = canonical_group_steps(steps, group_ids[b, :n].cpu().numpy())
+        out.append(steps)
+    return out
+
+
+def canonical_group_steps(part_steps: np.ndarray, group_ids: np.ndarray) -> np.ndarray:
+    """Give each equivalence group's steps to its members in part-index order.
+
+    Equivalent parts have the same geometry, so any permutation of the steps matched to a group
+    is an equally good matching; Hungarian's pick among those ties is arbitrary. This fixes it
+    deterministically (lower part index, earlier step) without changing which steps the group gets.
+    """
+    out = np.asarray(part_steps).copy()
+    for g in np.unique(group_ids):
+        members = np.flatnonzero(group_ids == g)
+        out[members] = np.sort(out[members])
     return out
 
 

@@ -46,7 +46,7 @@ from model.checkpoint import build_models, load_state, save_checkpoint, save_sta
 from model.config import RunConfig, TrainConfig, load_config
 from model.data import AssemblyDataset, Batch, build_cache, collate, subsample_points
 from model.losses import assembly_metrics, pose_losses
-from model.order import info_nce_loss, unit_features, unit_steps
+from model.order import info_nce, sample_positive_pairs
 
 STAGES = ("order", "pose")
 _STAGE_SALT = {"order": 1, "pose": 2}
@@ -124,17 +124,26 @@ def learning_rate(tcfg: TrainConfig, step: int, steps_per_epoch: int) -> float:
 def order_step(
     model: nn.Module, batch: Batch, cfg: RunConfig, gen: torch.Generator
 ) -> dict[str, torch.Tensor]:
-    """InfoNCE order loss of one batch (parts subsampled to ``data.encoder_points``)."""
+    """InfoNCE order loss of one batch (parts subsampled to ``data.encoder_points``).
+
+    The positive pairs (one random member of every group of every manual, with its step) are
+    drawn first and only those parts and steps are encoded: the loss sees nothing else, and it
+    halves the work. In multi-part manuals all members of a group share its step, so the same
+    draw gives one unit per step. Multi-view pairs need every step (each is fused with the one
+    before it), so all steps are encoded then.
+    """
     core = model.module if hasattr(model, "module") else model
+    bi, pi = sample_positive_pairs(batch.part_mask, batch.group_ids, gen)
+    si = batch.gt_steps[bi, pi]
+    part_mask = torch.zeros_like(batch.part_mask)
+    part_mask[bi, pi] = True
+    step_mask = batch.step_mask
+    if not core.step_encoder.pair:
+        step_mask = torch.zeros_like(batch.step_mask)
+        step_mask[bi, si] = True
     pts = subsample_points(batch.points, cfg.data.encoder_points, gen)
-    parts, steps = model(pts, batch.part_mask, batch.float_images(), batch.step_mask)
-    units, umask, uop = unit_features(parts, batch.part_mask, batch.group_ids, core.multi_part)
-    ust = unit_steps(batch.gt_steps, batch.part_mask, uop, units.shape[1])
-    if core.multi_part:
-        ugroups = torch.arange(units.shape[1], device=units.device).expand_as(umask)
-    else:
-        ugroups = batch.group_ids
-    loss, acc = info_nce_loss(units, steps, umask, ust, ugroups, core.temperature, gen)
+    parts, steps = model(pts, part_mask, batch.float_images(), step_mask)
+    loss, acc = info_nce(parts[bi, pi], steps[bi, si], core.temperature)
     return {"loss": loss, "acc": acc}
 
 

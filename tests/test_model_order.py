@@ -149,3 +149,27 @@ def test_order_model_recovers_a_known_permutation():
         test.part_mask.shape[1],
         test.step_mask.shape[1],
     )
+
+
+def test_equivalent_parts_take_their_group_steps_in_index_order():
+    from model.order import canonical_group_steps
+
+    steps = np.array([4, 0, 3, 1, 2])
+    groups = np.array([0, 1, 0, 1, 0])
+    assert canonical_group_steps(steps, groups).tolist() == [2, 0, 3, 1, 4]
+
+
+def test_multi_part_manuals_assign_one_step_per_group():
+    from assembly_sim.manual import render_manual
+    from model.data import make_sample
+    from tests.common import box_table
+
+    torch.manual_seed(0)
+    cfg = tiny_config(multi_part=True)
+    asm = box_table()
+    batch = collate([make_sample(asm, render_manual(asm, multi_part=True), cfg)])
+    assert batch.step_mask.sum() == 2
+    model = OrderModel(cfg.model).eval()
+    steps = predict_steps(model, batch.points, batch.part_mask, batch.group_ids, batch.float_images(),
+                          batch.step_mask)[0]
+    assert sorted(set(steps.tolist())) == [0, 1] and len(set(steps[1:].tolist())) == 1
