@@ -189,6 +189,67 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
     return 1 if s["failed"] else 0
 
 
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train the Manual-PA network (order stage, then pose stage)")
+    p.add_argument("--config", default=None,
+                   help="config JSON file or shipped config name (cpu, cpu_no_order, cpu_final_image, ...)")
+    p.add_argument("--data", required=True, help="training dataset folder (with rendered manuals)")
+    p.add_argument("--out", required=True, help="run folder (config, logs, states, model.safetensors)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
+    p.add_argument("--stage", choices=["order", "pose", "both"], default="both", help="what to train")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config value, e.g. pose_train.epochs=5 (repeatable)")
+    p.add_argument("--cache", default=None, help="folder for prepared inputs (default DATA/.cache/model)")
+    p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=_cmd_train)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from model.train import run_training
+
+    summary = run_training(args.config, args.data, args.out, resume=args.resume, stage=args.stage,
+                           cache=args.cache, device=args.device, overrides=args.overrides,
+                           progress=not args.no_progress, threads=args.threads)
+    for name in ("order", "pose"):
+        row = summary.get(name)
+        if row:
+            shown = ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k.startswith(("val_", "train_loss")))
+            print(f"{name}: epoch {row.get('epoch')}: {shown}")
+    print(f"run: {summary['run']} ({summary['train']} train, {summary['val']} validation assemblies); "
+          f"checkpoint: {summary.get('checkpoint', 'none yet')}")
+    return 0
+
+
+def _add_predict(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("predict", help="predict orders and poses with a trained Manual-PA checkpoint")
+    p.add_argument("dataset", help="dataset folder (with rendered manuals)")
+    p.add_argument("--checkpoint", required=True, help="model.safetensors written by 'assembly-sim train'")
+    p.add_argument("--out", required=True, help="predictions JSON file to write")
+    p.add_argument("--order", choices=["predicted", "gt", "none"], default=None,
+                   help="order guidance (default: what the checkpoint was trained for)")
+    p.add_argument("--conditioning", choices=["manual", "final"], default=None,
+                   help="manual (every step) or final (final image only); must match the checkpoint")
+    p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_predict)
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    from model.predict import predict_dataset
+
+    s = predict_dataset(args.dataset, args.checkpoint, args.out, order=args.order,
+                        conditioning=args.conditioning, device=args.device,
+                        progress=not args.no_progress, threads=args.threads)
+    print(f"predictions: {args.out} ({s['assemblies']} assemblies, order {s['order']}, "
+          f"conditioning {s['conditioning']}, {s['device']})")
+    print(f"latency per assembly: mean {s['latency_ms_mean']:.1f} ms, median {s['latency_ms_median']:.1f} "
+          f"ms, max {s['latency_ms_max']:.1f} ms (model only; reading inputs {s['input_ms_mean']:.1f} ms)")
+    return 0
+
+
 def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("rollout", help="run a reference agent in the Gymnasium assembly env")
     p.add_argument("--agent", choices=["oracle", "random", "manual-pa"], default="oracle",
@@ -242,8 +303,55 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+SHIPPED_CHECKPOINT = "manual_pa_cpu.safetensors"
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the main job end to end on built-in data, ending in a report")
+    p.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
+    p.add_argument("--count", type=int, default=4, help="assemblies per category (default 4)")
+    p.add_argument("--seed", type=int, default=None, help="first seed (default: the held-out demo seeds)")
+    p.add_argument("--checkpoint", default=None, help="Manual-PA checkpoint (default: the shipped one)")
+    p.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from assembly_sim import demo
+    from assembly_sim.evaluation.pipeline import format_summary
+
+    if args.count < 1:
+        raise UserError(f"--count must be >= 1, got {args.count}")
+    import model
+    from model.predict import predict_dataset
+
+    shipped = Path(model.__file__).parent / "checkpoints" / SHIPPED_CHECKPOINT
+    ckpt = Path(args.checkpoint) if args.checkpoint else shipped
+    if not ckpt.is_file():
+        raise UserError("checkpoint not found", ckpt)
+    progress = not args.no_progress
+
+    def predict(data: Path, out: Path) -> dict:
+        return predict_dataset(data, ckpt, out, progress=progress, threads=1)
+
+    seed = demo.DEMO_SEED if args.seed is None else args.seed
+    result = demo.run_demo(args.out, predict, args.count, seed, args.workers, progress=progress)
+    print(format_summary(result["summary"]))
+    t = result["timings"]
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in t.items())
+    print(f"stage times (s): {stages}; total {sum(t.values()):.1f}")
+    print(f"predict latency: {result['predict']['latency_ms_mean']:.0f} ms per assembly")
+    print(f"report: {result['report']}")
+    return 0
+
+
 COMMANDS = [
-    _add_generate, _add_convert, _add_render, _add_evaluate, _add_report, _add_decompose, _add_rollout,
+    _add_demo,
+    _add_generate, _add_convert, _add_render, _add_evaluate, _add_report, _add_train, _add_predict,
+    _add_decompose, _add_rollout,
 ]
 
 
