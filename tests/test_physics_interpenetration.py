@@ -175,3 +175,86 @@ def test_depth_of_random_box_pairs_is_exact():
         truth = _sat_depth(P.apply_pose(poses[0], ha[0][0]), P.apply_pose(poses[1], hb[0][0]), ra, rb)
         got = interpenetration([ha, hb], poses).depth.get((0, 1), 0.0)
         assert abs(got - truth) < 1e-9, (trial, got, truth)
+
+
+_FLOAT32_TABLE = """
+import numpy as np
+from assembly_sim.datasets.procedural import generate
+from assembly_sim.physics.collision import HullCache
+from assembly_sim.physics.contact import contact_graph
+from assembly_sim.physics.interpenetration import interpenetration
+from envs.action import action_to_pose, pose_to_action
+
+a = generate("table", 3)
+hulls = HullCache({cache!r}).assembly_hulls(a)
+poses = action_to_pose(pose_to_action(a.poses).astype(np.float32).astype(np.float64))
+res = interpenetration(hulls, poses)
+graph = contact_graph(hulls, poses)
+print(res.pairs, res.max_depth, res.max_overlap_fraction, len(graph.edges), graph.connected)
+"""
+
+
+def test_float32_poses_of_a_flush_table_do_not_abort(tmp_path):
+    # These poses made FCL's EPA throw std::logic_error (validateNearestFeatureOfPolytopeBeingEdge)
+    # out of the signed distance, which aborted the process (exit status 134).
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "-c", _FLOAT32_TABLE.format(cache=str(tmp_path))], cwd=root,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    pairs, depth, fraction, n_edges, connected = run.stdout.strip().splitlines()[-1].rsplit(" ", 4)
+    assert pairs.rstrip() == "[]"
+    assert float(depth) < 1e-6  # flush parts, moved by float32 rounding only
+    assert float(fraction) == 0.0
+    assert int(n_edges) > 0 and connected == "True"
+
+
+# The top and the third divider of procedural storage_000016 (generate("storage", 16), parts 3
+# and 6): the divider's upper end is flush with the top's underside (z = 0.740367). FCL's signed
+# distance gave -0.056 here (degenerate EPA); the exact depth is ~3e-16.
+_TOP = np.array([
+    [-0.27691646718382534, -0.12193326911875307, -0.011245203712614135],
+    [0.27691646718382534, -0.12193326911875307, -0.011245203712614135],
+    [0.27691646718382534, 0.12193326911875307, -0.011245203712614135],
+    [-0.27691646718382534, 0.12193326911875307, -0.011245203712614135],
+    [-0.27691646718382534, -0.12193326911875307, 0.011245203712614135],
+    [0.27691646718382534, -0.12193326911875307, 0.011245203712614135],
+    [0.27691646718382534, 0.12193326911875307, 0.011245203712614135],
+    [-0.27691646718382534, 0.12193326911875307, 0.011245203712614135],
+])
+_DIVIDER = np.array([
+    [-0.35893822458717356, -0.12193326911875307, 0.011245203712614138],
+    [-0.35893822458717356, -0.12193326911875307, -0.011245203712614121],
+    [-0.35893822458717356, 0.12193326911875307, -0.01124520371261411],
+    [-0.35893822458717356, 0.12193326911875307, 0.011245203712614149],
+    [0.3589382245871735, -0.12193326911875307, 0.011245203712614138],
+    [0.3589382245871735, -0.12193326911875307, -0.011245203712614121],
+    [0.3589382245871735, 0.12193326911875307, -0.01124520371261411],
+    [0.3589382245871735, 0.12193326911875307, 0.011245203712614149],
+])
+_TOP_DIVIDER_POSES = np.array([
+    [0.0, 0.0, 0.7516120603121892, 1.0, -5.813335039004355e-18, -3.320013899051232e-20,
+     -2.198105057620189e-18],
+    [0.1440808354482198, 2.465190328815662e-32, 0.38142863201240185, 0.7071067811865476,
+     -1.0151105553355907e-16, -0.7071067811865476, -4.109607141026394e-17],
+])
+
+
+def test_divider_flush_under_a_storage_top():
+    from assembly_sim.physics.collision import convex_hull_of
+    from assembly_sim.physics.contact import contact_graph
+
+    hulls = [[convex_hull_of(_TOP)], [convex_hull_of(_DIVIDER)]]
+    res = interpenetration(hulls, _TOP_DIVIDER_POSES)
+    assert res.pairs == [] and res.max_depth < 1e-12 and res.max_overlap_fraction == 0.0
+    assert contact_graph(hulls, _TOP_DIVIDER_POSES).edges == [(0, 1)]
+    sunk = _TOP_DIVIDER_POSES.copy()
+    sunk[0, 2] -= 0.006  # the top lowered onto the divider: 0.006 deep
+    deep = interpenetration(hulls, sunk)
+    assert deep.pairs == [(0, 1)] and deep.depth[(0, 1)] == pytest.approx(0.006, abs=1e-12)
+    top_volume = np.prod(np.ptp(_TOP, axis=0))
+    overlap = 0.006 * np.ptp(_DIVIDER[:, 2]) * np.ptp(_DIVIDER[:, 1])  # divider's section x 0.006
+    assert deep.overlap_fraction[(0, 1)] == pytest.approx(overlap / top_volume, rel=1e-9)

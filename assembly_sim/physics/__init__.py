@@ -2,7 +2,9 @@
 
 - :mod:`~assembly_sim.physics.collision`: CoACD convex decomposition, content-addressed hull cache.
 - :mod:`~assembly_sim.physics.shape`: per-part derived collision data (FCL geometry, mass properties).
-- :mod:`~assembly_sim.physics.proximity`: broadphase + narrowphase hull distances (python-fcl).
+- :mod:`~assembly_sim.physics.proximity`: broadphase + narrowphase hull distances (python-fcl GJK,
+  never its EPA) and penetration depths.
+- :mod:`~assembly_sim.physics.separating_axis`: exact penetration depth of two convex hulls.
 - :mod:`~assembly_sim.physics.interpenetration`: penetration depth and overlap fraction per part pair.
 - :mod:`~assembly_sim.physics.contact`: contact graph; connected and rooted.
 - :mod:`~assembly_sim.physics.scene`: the PyBullet world of compound bodies.

@@ -1,17 +1,16 @@
 """Interpenetration of posed parts: per part pair, penetration depth and overlap volume fraction.
 
-- Depth: the deepest hull-pair penetration (minus FCL's signed distance of two ``fcl.Convex``,
-  computed by EPA: the shortest translation that separates the two hulls). Two guards against
-  EPA's rare degenerate answers on touching faces: a depth counts only when the two hulls'
-  interiors really meet (the half-space intersection below has an interior point), and it is
-  capped by the smallest overlap of the two hulls along their face normals (an upper bound of the
-  true depth, exact for face contact).
+- Depth: the deepest hull-pair penetration depth of the :mod:`~assembly_sim.physics.proximity`
+  query (the shortest translation that separates two hulls, exact, by the separating-axis test
+  of :mod:`~assembly_sim.physics.separating_axis`; FCL's EPA is never run: it can abort the
+  process and degenerates on touching faces).
 - Overlap fraction: the exact intersection volume of the two parts' hulls (each hull pair's
   intersection is a convex polytope: the intersection of both hulls' half-spaces, by
-  ``scipy.spatial.HalfspaceIntersection`` from an interior point, the midpoint of FCL's two EPA
-  witness points, with an LP as fallback; its volume by ``ConvexHull``), summed over hull pairs
-  and divided by the smaller part's volume. CoACD hulls of one part barely overlap each other, so
-  the sum is the union's volume to within that overlap; the fraction is clipped to 1.
+  ``scipy.spatial.HalfspaceIntersection`` from an interior point, the mean of the ends of the
+  parts of each hull's edges inside the other, with an LP as fallback; its volume by
+  ``ConvexHull``), summed over hull pairs and divided by the smaller part's volume. CoACD hulls
+  of one part barely overlap each other, so the sum is the union's volume to within that
+  overlap; the fraction is clipped to 1.
 
 A pair interpenetrates when depth > 0.005 or overlap fraction > 0.01 (the shape's diagonal is 1).
 Flush contact (touching faces) has depth ~1e-16 and zero volume, so it is not interpenetration.
@@ -78,13 +77,25 @@ def _world_equations(eq: np.ndarray, rot: np.ndarray, t: np.ndarray) -> np.ndarr
     return np.column_stack([normals, eq[:, 3] - normals @ t])
 
 
-def _face_axis_depth(va: np.ndarray, vb: np.ndarray, ha: np.ndarray, hb: np.ndarray) -> float:
-    """Smallest overlap of two posed hulls (world vertices ``va``, ``vb``) along their face
-    normals (rows of ``ha``, ``hb``): an upper bound of their penetration depth."""
-    normals = np.concatenate([ha[:, :3], hb[:, :3]])
-    pa, pb = va @ normals.T, vb @ normals.T
-    overlap = np.minimum(pa.max(axis=0) - pb.min(axis=0), pb.max(axis=0) - pa.min(axis=0))
-    return float(max(0.0, overlap.min()))
+def _clipped_edge_ends(v: np.ndarray, edges: np.ndarray, halfspaces: np.ndarray) -> np.ndarray:
+    """Ends ``(k, 3)`` of the parts of a hull's edges (world vertices ``v``, index pairs ``edges``)
+    that lie inside the half-spaces ``[A, b]`` (``A x + b <= 0``) of another hull."""
+    p, q = v[edges[:, 0]], v[edges[:, 1]]
+    sp = p @ halfspaces[:, :3].T + halfspaces[:, 3]  # (E, m)
+    sq = q @ halfspaces[:, :3].T + halfspaces[:, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = sp / (sp - sq)  # where the edge crosses each plane
+    enter = np.where((sp > 0) & (sq <= 0), t, 0.0).max(axis=1)
+    leave = np.where((sq > 0) & (sp <= 0), t, 1.0).min(axis=1)
+    ok = (enter <= leave) & ~np.any((sp > 0) & (sq > 0), axis=1)
+    d = q[ok] - p[ok]
+    return np.concatenate([p[ok] + enter[ok, None] * d, p[ok] + leave[ok, None] * d])
+
+
+def _face_edges(faces: np.ndarray) -> np.ndarray:
+    """``(E, 2)`` the distinct edges of a triangle mesh ``faces`` ``(m, 3)``."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
 
 
 def _interior_point(halfspaces: np.ndarray, guesses: np.ndarray) -> np.ndarray | None:
@@ -106,7 +117,7 @@ def _interior_point(halfspaces: np.ndarray, guesses: np.ndarray) -> np.ndarray |
 def hull_intersection_volume(
     hull_a: Hull, eq_a: np.ndarray, pose_a: tuple[np.ndarray, np.ndarray],
     hull_b: Hull, eq_b: np.ndarray, pose_b: tuple[np.ndarray, np.ndarray],
-    hint: np.ndarray | None = None,
+    edges_a: np.ndarray | None = None, edges_b: np.ndarray | None = None,
 ) -> float | None:
     """Exact volume of the intersection of two posed convex hulls; None when the intersection
     has no interior (the hulls are apart or only touch).
@@ -115,40 +126,33 @@ def hull_intersection_volume(
         hull_a, hull_b: ``(V (k, 3), F (m, 3))`` in their canonical frames.
         eq_a, eq_b: ``(m, 4)`` half-spaces ``n . x + d <= 0`` of each hull (canonical frame).
         pose_a, pose_b: ``(R (3, 3), t (3,))`` canonical -> world.
-        hint: ``(3,)`` a world point likely inside both (e.g. the EPA witness midpoint); when it
-            is not strictly inside, the vertices of each hull inside the other are tried, then an LP.
+        edges_a, edges_b: ``(E, 2)`` vertex index pairs of each hull's edges
+            (:attr:`~assembly_sim.physics.separating_axis.HullAxes.edges`; default: from the faces).
+
+    The half-space intersection needs a point strictly inside: the mean of the ends of the parts
+    of each hull's edges inside the other hull. Those ends include every vertex of the
+    intersection (each lies on an edge of one hull), so their mean is inside it whenever it has
+    an interior; when that mean is too close to its boundary (a sliver), an LP finds one.
     """
-    return _overlap(hull_a, eq_a, pose_a, hull_b, eq_b, pose_b, hint)[0]
-
-
-def _overlap(
-    hull_a: Hull, eq_a: np.ndarray, pose_a: tuple[np.ndarray, np.ndarray],
-    hull_b: Hull, eq_b: np.ndarray, pose_b: tuple[np.ndarray, np.ndarray],
-    hint: np.ndarray | None,
-) -> tuple[float | None, float]:
-    """(intersection volume or None without interior, face-normal depth bound) of two posed hulls."""
     ha = _world_equations(eq_a, *pose_a)
     hb = _world_equations(eq_b, *pose_b)
     va = hull_a[0] @ pose_a[0].T + pose_a[1]
     vb = hull_b[0] @ pose_b[0].T + pose_b[1]
-    bound = _face_axis_depth(va, vb, ha, hb)
     halfspaces = np.concatenate([ha, hb])
-    if hint is not None and np.max(halfspaces[:, :3] @ hint + halfspaces[:, 3]) < -1e-9:
-        centre = np.asarray(hint, dtype=np.float64)
-    else:
-        # Vertices of each hull inside the other lie in the intersection, and so does their mean.
-        inside = np.concatenate([
-            va[np.max(va @ hb[:, :3].T + hb[:, 3], axis=1) <= 0.0],
-            vb[np.max(vb @ ha[:, :3].T + ha[:, 3], axis=1) <= 0.0],
-        ])
-        centre = _interior_point(halfspaces, inside)
+    ends = np.concatenate([
+        _clipped_edge_ends(va, _face_edges(hull_a[1]) if edges_a is None else edges_a, hb),
+        _clipped_edge_ends(vb, _face_edges(hull_b[1]) if edges_b is None else edges_b, ha),
+    ])
+    if not len(ends):
+        return None  # a non-empty intersection has vertices, and they are among the ends
+    centre = _interior_point(halfspaces, ends)
     if centre is None:
-        return None, bound
+        return None
     try:
         pts = HalfspaceIntersection(halfspaces, centre).intersections
-        return float(ConvexHull(pts).volume), bound
+        return float(ConvexHull(pts).volume)
     except (QhullError, ValueError):
-        return 0.0, bound  # flat intersection: no volume
+        return 0.0  # flat intersection: no volume
 
 
 def penetration_from_proximity(
@@ -167,18 +171,15 @@ def penetration_from_proximity(
         pose_i = (prox.rotations[i], prox.translations[i])
         pose_j = (prox.rotations[j], prox.translations[j])
         for a, b, dep in overlapping:
+            depth = max(depth, dep)
             if dep <= VOLUME_MIN_DEPTH:
-                depth = max(depth, dep)
                 continue
-            vol, bound = _overlap(
+            vol = hull_intersection_volume(
                 shapes[i].hulls[a], shapes[i].equations(a), pose_i,
                 shapes[j].hulls[b], shapes[j].equations(b), pose_j,
-                prox.witness.get((i, j, a, b)),
+                shapes[i].axes(a).edges, shapes[j].axes(b).edges,
             )
-            if vol is None:
-                continue  # interiors do not meet: a degenerate EPA depth of touching hulls
-            depth = max(depth, min(dep, bound))
-            volume += vol
+            volume += vol or 0.0  # None: no interior point found although the depth is > 0
         fraction = min(1.0, volume / min(shapes[i].volume, shapes[j].volume))
         result.depth[(i, j)] = depth
         result.overlap_fraction[(i, j)] = fraction

@@ -3,15 +3,20 @@ interpenetration check and the contact graph.
 
 Broadphase: one ``fcl.Box`` per part (its canonical bounding box, grown by the query margin,
 posed in the world, i.e. an oriented box) in an ``fcl.DynamicAABBTreeCollisionManager``; its
-self-collision query yields the part pairs whose grown boxes overlap. Midphase: world AABBs of the
-hulls of such a pair, grown by the margin. Narrowphase: signed distance of each remaining hull pair
-with ``fcl.distance(enable_signed_distance=True)`` on ``fcl.Convex`` (GJK, EPA when they overlap;
-mesh-mesh depth is not meaningful, which is why everything runs on hulls). Measured on 600 random
-box pairs (a third stacked flush or slightly sunk) against an exact separating-axis computation:
-the signed distance's depth is exact to 4e-16, while ``fcl.collide``'s contact depth was wrong
-(by up to 0.2) for 100 (libccd) or 220 (built-in solver) of them. EPA can still degenerate on
-flush face contact (measured once: -0.18 for a shelf plank resting on an apron);
-:mod:`~assembly_sim.physics.interpenetration` guards against that.
+self-collision query yields the part pairs whose grown boxes overlap (box-box is FCL's dedicated
+box test, no GJK). Midphase: world AABBs of the hulls of such a pair, grown by the margin.
+Narrowphase: the unsigned distance of each remaining hull pair, ``fcl.distance`` with
+``enable_signed_distance=False`` on ``fcl.Convex`` (libccd GJK; it returns -1 for overlapping
+hulls). The penetration depth of an overlapping pair comes from
+:func:`~assembly_sim.physics.separating_axis.penetration_depth` (exact: the smallest interval
+overlap over both hulls' face normals and their edge-edge axes).
+
+FCL is never asked for a signed distance: its EPA (run on overlapping pairs) aborts the whole
+process on nearly flush faces (``std::logic_error`` from
+``validateNearestFeatureOfPolytopeBeingEdge``, fcl issues #390/#445; python-fcl cannot pick the
+other GJK solver) and returned degenerate depths on flush contact (-0.18 for a shelf plank
+resting on an apron). The unsigned query runs GJK only: ``ccdGJKDist2`` returns -1 as soon as
+GJK finds the origin inside the Minkowski difference, before any EPA.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import fcl
 import numpy as np
 
 from assembly_sim import pose as P
+from assembly_sim.physics.separating_axis import HullAxes, penetration_depth
 from assembly_sim.physics.shape import PartShape
 
 DEFAULT_MARGIN = 0.005
@@ -38,9 +44,8 @@ class Proximity:
         translations: ``(N, 3)`` world translation per part.
         lowest_z: ``(N,)`` lowest world z of each part's hulls (NaN for parts not queried).
         hull_pairs: per part pair ``(i, j)``, ``i < j``, the hull pairs within ``margin``:
-            ``[(hull of i, hull of j, signed distance), ...]`` (negative: penetration depth).
-        witness: per overlapping hull pair ``(i, j, hull of i, hull of j)``, the midpoint ``(3,)``
-            of the two EPA witness points, usually a point inside both hulls.
+            ``[(hull of i, hull of j, signed distance), ...]`` (negative: minus the penetration
+            depth; 0 for hulls that GJK finds touching but no axis finds overlapping).
     """
 
     indices: list[int]
@@ -49,7 +54,6 @@ class Proximity:
     translations: np.ndarray
     lowest_z: np.ndarray
     hull_pairs: dict[tuple[int, int], list[tuple[int, int, float]]] = field(default_factory=dict)
-    witness: dict[tuple[int, int, int, int], np.ndarray] = field(default_factory=dict)
 
     def min_distance(self, i: int, j: int) -> float:
         """Smallest signed hull distance between parts ``i`` and ``j`` (inf when beyond the margin)."""
@@ -58,9 +62,16 @@ class Proximity:
         return min(d for _, _, d in entries) if entries else float("inf")
 
 
-def _world_hull_boxes(shape: PartShape, rot: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    world = shape.stacked @ rot.T + t
+def _world_vertices(shape: PartShape, rot: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return shape.stacked @ rot.T + t
+
+
+def _hull_boxes(shape: PartShape, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum.reduceat(world, shape.starts, axis=0), np.maximum.reduceat(world, shape.starts, axis=0)
+
+
+def _hull_rows(shape: PartShape, k: int) -> slice:
+    return slice(int(shape.starts[k]), int(shape.starts[k]) + len(shape.hulls[k][0]))
 
 
 def candidate_part_pairs(
@@ -106,6 +117,9 @@ def proximity(
 ) -> Proximity:
     """Signed distances of all hull pairs of different parts that are within ``margin``.
 
+    Distances of apart hulls come from FCL's GJK, depths of overlapping ones from the
+    separating-axis test; FCL's EPA is never run, so no pose can abort the process.
+
     Args:
         shapes: per part collision shape (:func:`assembly_sim.physics.shape.part_shapes`).
         poses: ``(N, 7)`` world poses (wxyz).
@@ -118,14 +132,22 @@ def proximity(
     rotations = P.quat_to_matrix(poses[:, 3:])
     translations = poses[:, :3].copy()
     lowest = np.full(n, np.nan)
+    world: dict[int, np.ndarray] = {}
     boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for i in idx:
-        lo, hi = _world_hull_boxes(shapes[i], rotations[i], translations[i])
-        boxes[i] = (lo, hi)
-        lowest[i] = lo[:, 2].min()
+        world[i] = _world_vertices(shapes[i], rotations[i], translations[i])
+        boxes[i] = _hull_boxes(shapes[i], world[i])
+        lowest[i] = boxes[i][0][:, 2].min()
     result = Proximity(idx, margin, rotations, translations, lowest)
-    request = fcl.DistanceRequest(enable_signed_distance=True, enable_nearest_points=True)
+    # Unsigned on purpose: a signed request runs EPA on overlapping pairs (see the module docstring).
+    request = fcl.DistanceRequest(enable_nearest_points=False, enable_signed_distance=False)
     objects: dict[int, list[fcl.CollisionObject]] = {}
+    posed_axes: dict[tuple[int, int], HullAxes] = {}
+
+    def axes(i: int, k: int) -> HullAxes:
+        if (i, k) not in posed_axes:
+            posed_axes[(i, k)] = shapes[i].axes(k).turned(rotations[i])
+        return posed_axes[(i, k)]
 
     def objs(i: int) -> list[fcl.CollisionObject]:
         if i not in objects:
@@ -139,13 +161,13 @@ def proximity(
         near = np.all((lo_i[:, None] - margin <= hi_j[None]) & (lo_j[None] - margin <= hi_i[:, None]), axis=2)
         entries = []
         for a, b in zip(*np.nonzero(near), strict=True):
-            out = fcl.DistanceResult()
-            d = float(fcl.distance(objs(i)[a], objs(j)[b], request, out))
+            a, b = int(a), int(b)
+            d = float(fcl.distance(objs(i)[a], objs(j)[b], request, fcl.DistanceResult()))
+            if d < 0.0:  # GJK found them overlapping (or touching within its tolerance)
+                va, vb = world[i][_hull_rows(shapes[i], a)], world[j][_hull_rows(shapes[j], b)]
+                d = -penetration_depth(va, axes(i, a), vb, axes(j, b))
             if d <= margin:
-                entries.append((int(a), int(b), d))
-                if d < 0.0:
-                    p, q = out.nearest_points
-                    result.witness[(i, j, int(a), int(b))] = 0.5 * (np.asarray(p) + np.asarray(q))
+                entries.append((a, b, d))
         if entries:
             result.hull_pairs[(i, j)] = entries
     return result

@@ -2,10 +2,10 @@
 
 Every physics query takes ``hulls_per_part`` (per part a list of convex hulls ``(V (k, 3) float64,
 F (m, 3) int64)`` in the part's canonical frame). :func:`part_shape` turns one such list into a
-:class:`PartShape` holding the derived data the queries need (FCL geometries, hull AABBs and
-half-spaces, mass properties at density 600 kg/m^3, the OBJ text PyBullet loads). Shapes are
-memoised per process by a content hash of the hull arrays, so equal geometry (legs, slats) and
-repeated calls cost one hash.
+:class:`PartShape` holding the derived data the queries need (FCL geometries, hull AABBs,
+half-spaces and separating axes, mass properties at density 600 kg/m^3, the OBJ text PyBullet
+loads). Shapes are memoised per process by a content hash of the hull arrays, so equal geometry
+(legs, slats) and repeated calls cost one hash.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from assembly_sim import atomic_io
+from assembly_sim.physics.separating_axis import HullAxes, hull_axes
 from assembly_sim.pose import matrix_to_quat
 
 Hull = tuple[np.ndarray, np.ndarray]
@@ -103,6 +104,7 @@ class PartShape:
     principal_pose: np.ndarray
     principal_moments: np.ndarray
     _equations: list[np.ndarray] | None = field(default=None, repr=False)
+    _axes: list[HullAxes] | None = field(default=None, repr=False)
     _obj_checked: set[str] = field(default_factory=set, repr=False)
 
     @property
@@ -125,6 +127,12 @@ class PartShape:
         if self._equations is None:
             self._equations = [_hull_equations(v) for v, _ in self.hulls]
         return self._equations[k]
+
+    def axes(self, k: int) -> HullAxes:
+        """Candidate separating axes of hull ``k`` (canonical frame), for its penetration depth."""
+        if self._axes is None:
+            self._axes = [hull_axes(v) for v, _ in self.hulls]
+        return self._axes[k]
 
     def obj_path(self, obj_dir: str | Path) -> Path:
         """Path of this shape's OBJ in ``obj_dir``, (re)written atomically if missing or different.
