@@ -38,7 +38,7 @@ from gymnasium import spaces
 from assembly_sim import pose as P
 from assembly_sim.assembly import MAX_PARTS, Assembly
 from assembly_sim.geometry import sampling
-from assembly_sim.metrics import PA_THRESHOLD, kendall_tau
+from assembly_sim.metrics import PA_THRESHOLD, matched_kendall_tau
 from envs import action as A
 from envs.matching import PartClouds, lazy_assignment
 from envs.rendering import SceneRenderer
@@ -339,7 +339,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         return info
 
     def _episode_summary(self) -> dict[str, Any]:
-        """PA/SR with the official Hungarian matching, KT of the placement order, physics totals."""
+        """PA/SR/KT after the official Hungarian matching, and the physics totals."""
         asm = self.assembly
         n = asm.n_parts
         clouds, gt = self.scene.clouds, self.scene.gt_matrices
@@ -365,7 +365,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             "n_parts": n,
             "pa": float(ok.mean()),
             "sr": float(ok.all()),
-            "kt": kendall_tau(self._sequence, asm.order),
+            "kt": matched_kendall_tau(self._sequence, perm, asm.order),
             "part_cd": [float(d) for d in part_cd],
             "order": [int(k) for k in self._sequence],
         }

@@ -83,7 +83,11 @@ def ref_metrics(asm, poses, order, mode="manual_pa", threshold=0.01):
     part_cd = [ref_chamfer(moved[i], gt[i], mode) for i in range(n)]
     ok = [(d <= threshold) if mode == "manual_pa" else (d < threshold) for d in part_cd]
     scd = ref_chamfer([p for m in moved for p in m], [p for g in gt for p in g]) * 1e3
-    kt = ref_kendall(order, asm.order) if order is not None else None
+    kt = None
+    if order is not None:
+        pred_step = {p: s for s, p in enumerate(order)}
+        slot_order = sorted(range(n), key=lambda i: pred_step[matched[i]])
+        kt = ref_kendall(slot_order, asm.order)
     return {"scd": scd, "pa": sum(ok) / n, "sr": float(all(ok)), "kt": kt, "part_cd": part_cd}
 
 
@@ -224,6 +228,20 @@ def test_permuted_identical_parts_score_perfectly():
     assert_close(poses[perm], asm.poses, atol=1e-9)
     # Without the matching the legs would be wrong: a leg moved to the next corner is far away.
     assert float(chamfer(asm.world_points(poses)[legs[0]], asm.world_points()[legs[0]])) > 0.05
+
+
+def test_kt_follows_the_matching_of_equivalent_parts():
+    asm = box_table()
+    legs = [g for g in asm.groups if len(g) == 4][0]
+    poses = asm.poses.copy()
+    rolled = np.roll(legs, 1)
+    poses[legs] = poses[rolled]
+    # Predicted leg legs[k] sits in slot rolled[k], so it should carry that slot's step.
+    rename = dict(zip(rolled, legs, strict=True))
+    order = [int(rename.get(p, p)) for p in asm.order]
+    assert_close(assembly_metrics(asm, poses, order)["kt"], 1.0)
+    # Index by index the same prediction looks partly wrong.
+    assert kendall_tau(order, asm.order) < 1.0
 
 
 def test_reversed_order_gives_minus_one():

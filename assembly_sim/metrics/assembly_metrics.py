@@ -8,9 +8,12 @@ paired with predicted part ``[i] = perm[i]``, and, as in the paper's supplement,
 - PA: fraction of parts with ``CD_i <= 0.01``; SR: 1 when every part passes, else 0;
 - SCD: CD between the unions ``U_i (R(q^_[i]) X_i + t^_[i])`` and ``U_i (R(q_i) X_i + t_i)``,
   reported x 1e3;
-- KT: Kendall's tau-b between the predicted and ground-truth step of each part. As in the
-  paper's permutation-learning evaluation it compares the orders part index by part index
-  (no geometric matching): placing two equivalent legs in swapped order lowers KT.
+- KT: Kendall's tau-b between the predicted and ground-truth step of each part, after the same
+  matching (DESIGN: "before any metric, predicted parts are matched"): ground-truth part ``i``
+  gets the predicted step of its matched part ``[i]``. Equivalent parts are indistinguishable
+  (identical points), so only the matching says which leg a prediction placed where; compared
+  index by index, two identical legs placed correctly but named in swapped order would lower KT.
+  ``kendall_tau(order, assembly.order)`` gives that unmatched, index-by-index variant.
 
 Mode ``"image_pa"`` changes only the per-part distance and the PA test to Image-PA's
 convention (unsquared nearest-neighbour distances, the two directions averaged, strict
@@ -59,6 +62,21 @@ def kendall_tau(pred_order: Sequence[int], gt_order: Sequence[int]) -> float | N
     return None if not np.isfinite(tau) else float(tau)
 
 
+def matched_kendall_tau(pred_order: Sequence[int], perm: np.ndarray, gt_order: Sequence[int]) -> float | None:
+    """KT after matching: ground-truth part ``i`` takes the predicted step of part ``perm[i]``.
+
+    Args:
+        pred_order: predicted placement sequence of predicted part indices.
+        perm: ``(N,)`` matching, ``perm[i]`` = predicted part matched to ground-truth part ``i``.
+        gt_order: ground-truth placement sequence.
+    """
+    n = len(gt_order)
+    _check_order(pred_order, n)
+    pred_steps = np.empty(n, dtype=np.int64)
+    pred_steps[np.asarray(pred_order)] = np.arange(n)
+    return kendall_tau(np.argsort(pred_steps[np.asarray(perm)], kind="stable").tolist(), gt_order)
+
+
 def _check_order(order: Sequence[int], n: int) -> None:
     if sorted(int(k) for k in order) != list(range(n)):
         raise ValueError(f"order must be a permutation of 0..{n - 1}, got {list(order)}")
@@ -76,7 +94,7 @@ def assembly_metrics(
     Args:
         assembly: the ground truth.
         poses: ``(N, 7)`` predicted poses in the assembly's part order.
-        order: predicted placement sequence, or None (KT is then None).
+        order: predicted placement sequence (of predicted part indices), or None (KT is then None).
         mode: ``"manual_pa"`` or ``"image_pa"`` (see the module docstring).
         threshold: the PA distance threshold.
     Returns:
@@ -97,11 +115,12 @@ def assembly_metrics(
     part_cd = chamfer(matched_points, gt_points, mode=mode)
     ok = part_cd <= threshold if mode == "manual_pa" else part_cd < threshold
     scd = float(chamfer(matched_points.reshape(-1, 3), gt_points.reshape(-1, 3))) * SCD_SCALE
+    kt = None if order is None else matched_kendall_tau(order, perm, assembly.order)
     return {
         "scd": scd,
         "pa": float(ok.mean()),
         "sr": float(ok.all()),
-        "kt": None if order is None else kendall_tau(order, assembly.order),
+        "kt": kt,
         "part_cd": [float(d) for d in part_cd],
     }
 
