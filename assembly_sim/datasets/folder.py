@@ -67,6 +67,8 @@ def _read_json(path: Path) -> dict:
         raise UserError("file not found", path) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise UserError(f"malformed JSON ({err})", path) from None
+    except OSError as err:  # a folder in its place, no permission
+        raise UserError(f"unreadable ({err.strerror or err})", path) from None
 
 
 def load_assembly(folder: str | Path, max_parts: int = MAX_PARTS) -> Assembly:
@@ -102,6 +104,8 @@ def load_assembly(folder: str | Path, max_parts: int = MAX_PARTS) -> Assembly:
             raise UserError("file not found", obj) from None
         except ValueError as err:
             raise UserError(f"malformed OBJ ({err})", obj) from None
+        except OSError as err:
+            raise UserError(f"unreadable OBJ ({err.strerror or err})", obj) from None
         parts.append(Part(v, f, points[i].astype(np.float32), labels[i] if i < len(labels) else ""))
     asm = Assembly(asm_id, category, parts, poses, groups, order, dict(meta.get("metadata") or {}))
     try:
@@ -181,6 +185,28 @@ class Dataset:
         return self.root / self._by_id[assembly_id]["path"]
 
 
+def check_entries(entries: list, index: str | Path) -> None:
+    """Raise :class:`UserError` unless ``entries`` are index entries a :class:`Dataset` can serve.
+
+    Each must be an object with a string ``id`` (unique) and a relative ``path`` inside the
+    dataset folder; ``n_parts``, when present, an integer.
+    """
+    seen: set[str] = set()
+    for k, e in enumerate(entries):
+        if not isinstance(e, dict) or not {"id", "path"} <= set(e):
+            raise UserError(f"entry {k} lacks 'id' or 'path'", index)
+        if not isinstance(e["id"], str) or not isinstance(e["path"], str) or not e["path"]:
+            raise UserError(f"entry {k}: 'id' and 'path' must be strings", index)
+        if Path(e["path"]).is_absolute() or ".." in Path(e["path"]).parts:
+            raise UserError(f"entry {k}: path {e['path']!r} leaves the dataset folder", index)
+        n = e.get("n_parts")
+        if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
+            raise UserError(f"entry {k}: 'n_parts' must be a positive integer, got {n!r}", index)
+        if e["id"] in seen:
+            raise UserError(f"assembly id {e['id']!r} is listed twice", index)
+        seen.add(e["id"])
+
+
 def load_dataset(root: str | Path, max_parts: int = MAX_PARTS) -> Dataset:
     """Open a dataset folder: the project's layout, or a public one (Manual-PA release, IKEA-Manual).
 
@@ -192,12 +218,12 @@ def load_dataset(root: str | Path, max_parts: int = MAX_PARTS) -> Dataset:
     index = root / INDEX
     if index.exists():
         meta = _read_json(index)
-        if meta.get("format") != FORMAT or not isinstance(meta.get("assemblies"), list):
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT or not isinstance(
+            meta.get("assemblies"), list
+        ):
             raise UserError(f"not an {FORMAT} index", index)
         entries = meta["assemblies"]
-        for k, e in enumerate(entries):
-            if not isinstance(e, dict) or not {"id", "path"} <= set(e):
-                raise UserError(f"entry {k} lacks 'id' or 'path'", index)
+        check_entries(entries, index)
         return Dataset(root, entries, lambda e: load_assembly(root / e["path"], max_parts))
     from assembly_sim.datasets import layouts
 

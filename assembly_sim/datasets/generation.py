@@ -27,11 +27,12 @@ def _existing_entry(path: Path, category: str, seed: int, max_parts: int) -> dic
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
         md = meta["metadata"]
         same = md.get("seed") == seed and meta["category"] == category and md.get("max_parts") == max_parts
-    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
+        entry = {"id": meta["id"], "category": meta["category"], "n_parts": meta["n_parts"]}
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
         return None  # incomplete or damaged: regenerate it
     if not same:
         raise UserError("holds an assembly generated with other settings; choose another --out", meta_path)
-    return {"id": meta["id"], "category": meta["category"], "n_parts": meta["n_parts"], "path": path.name}
+    return {**entry, "path": path.name}
 
 
 def generate_dataset(
@@ -59,7 +60,8 @@ def generate_dataset(
     if old_index.exists():
         try:
             previous = json.loads(old_index.read_text(encoding="utf-8"))["assemblies"]
-        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
+            folder.check_entries(previous, old_index)
+        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError, UserError):
             raise UserError(
                 "existing index.json is unreadable; remove it or choose another --out", old_index
             ) from None
@@ -72,16 +74,21 @@ def generate_dataset(
         asm_id = f"{category}_{s:06d}"
         path = out / asm_id
         entry = _existing_entry(path, category, s, max_parts)
+        asm = None
         if entry is None:
             asm = procedural.generate(category, s, max_parts=max_parts)
             asm.id = asm_id
             asm.metadata["max_parts"] = max_parts
             folder.save_assembly(asm, path)
-            if preview:
-                write_preview(asm, path / "preview.png")
-            if obj:
-                write_assembled_obj(asm, path / "assembled.obj")
             entry = folder.index_entry(asm, asm_id)
+        # Extras go after assembly.json, so a kept assembly (an interrupted run, or a rerun
+        # that asks for them) gets the ones it lacks.
+        if preview and not (path / "preview.png").exists():
+            asm = asm or folder.load_assembly(path, max_parts)
+            write_preview(asm, path / "preview.png")
+        if obj and not (path / "assembled.obj").exists():
+            asm = asm or folder.load_assembly(path, max_parts)
+            write_assembled_obj(asm, path / "assembled.obj")
         entries[asm_id] = entry
         if n_done % 100 == 0:  # a crash loses at most the index tail; rerunning rebuilds it
             folder.write_index(out, list(entries.values()))
@@ -98,21 +105,35 @@ def convert_dataset(src: str | Path, out: str | Path, progress: bool = True) -> 
     out = Path(out)
     if out.resolve() == Path(src).resolve():
         raise UserError("--out must differ from the source dataset", out)
+    if out.exists() and not out.is_dir():
+        raise UserError("exists and is not a folder", out)
+    index = out / folder.INDEX
+    if index.exists():
+        try:
+            origin = json.loads(index.read_text(encoding="utf-8")).get("converted_from")
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            origin = None
+        if origin is None or Path(origin).resolve() != Path(src).resolve():
+            # Rewriting its index would drop the assemblies it lists.
+            raise UserError("already holds another dataset; choose another --out", out)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     for entry in tqdm(ds.entries, desc="convert", unit="asm", disable=not progress):
         name = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in entry["id"])
         done = out / name / folder.ASSEMBLY_JSON
         if done.exists():
-            meta = json.loads(done.read_text(encoding="utf-8"))
-            entries.append(
-                {"id": meta["id"], "category": meta["category"], "n_parts": meta["n_parts"], "path": name}
-            )
-            continue
+            try:
+                meta = json.loads(done.read_text(encoding="utf-8"))
+                entries.append(
+                    {"id": meta["id"], "category": meta["category"], "n_parts": meta["n_parts"], "path": name}
+                )
+                continue
+            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
+                pass  # damaged (written by something else): convert it again
         asm = ds.get(entry["id"])
         folder.save_assembly(asm, out / name)
         entries.append(folder.index_entry(asm, name))
-    folder.write_index(out, entries, {"converted_from": str(src)})
+    folder.write_index(out, entries, {"converted_from": str(Path(src).resolve())})
     return entries
 
 

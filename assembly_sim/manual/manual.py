@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -129,7 +131,7 @@ class Manual:
                 masks, part_masks = z["masks"].astype(bool), z["part_masks"].astype(np.int16)
         except FileNotFoundError:
             raise UserError("file not found", mpath) from None
-        except (ValueError, OSError, KeyError, EOFError) as err:
+        except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as err:
             raise UserError(f"unreadable masks ({err})", mpath) from None
         if masks.shape != (n, h, w) or part_masks.shape != (n, h, w):
             raise UserError(f"masks have shape {masks.shape}, expected {(n, h, w)}", mpath)
@@ -150,7 +152,7 @@ def _read_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
             arr = np.asarray(im.convert("L"))
     except FileNotFoundError:
         raise UserError("file not found", path) from None
-    except OSError as err:
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as err:
         raise UserError(f"unreadable PNG ({err})", path) from None
     if arr.shape != shape:
         raise UserError(f"image is {arr.shape}, expected {shape}", path)

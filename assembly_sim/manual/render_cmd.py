@@ -56,6 +56,8 @@ def render_dataset(
     if size <= 0:
         raise UserError(f"--size must be positive, got {size}")
     ds = load_dataset(root)
+    if len(ds) == 0:
+        raise UserError("dataset has no assemblies", root)
     sub = manual_subfolder(views, multi_part)
     counts = {"rendered": 0, "skipped": 0}
     for assembly_id in tqdm(ds.ids, desc=f"render {sub}", unit="assembly", disable=not progress):
