@@ -28,6 +28,18 @@ def _stage(k: int, name: str) -> None:
     print(f"[{k}/5] {name}", file=sys.stderr, flush=True)
 
 
+def _recorded_fingerprint(folder: Path) -> str | None:
+    """The fingerprint in an evaluation folder's ``run.json`` (None if there is none)."""
+    import json
+
+    from assembly_sim.evaluation.pipeline import RUN
+
+    try:
+        return str(json.loads((folder / RUN).read_text(encoding="utf-8"))["fingerprint"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def run_demo(
     out: str | Path,
     predict: Predictor,
@@ -46,7 +58,7 @@ def run_demo(
     """
     from assembly_sim.datasets.folder import load_dataset
     from assembly_sim.datasets.generation import generate_dataset
-    from assembly_sim.evaluation.pipeline import EvalOptions, run_evaluation
+    from assembly_sim.evaluation.pipeline import EvalOptions, run_evaluation, run_fingerprint
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.manual.render_cmd import render_dataset
     from assembly_sim.report.html import write_report
@@ -68,16 +80,15 @@ def run_demo(
     _stage(3, "predicting assembly order and part poses with the Manual-PA network")
     info = timed("predict", lambda: predict(data, predictions))
     _stage(4, "validating the predictions physically (FCL interpenetration, PyBullet settling)")
+    dataset, source = load_dataset(data), open_source(str(predictions))
+    options = EvalOptions(physics=True, settle_seconds=settle_seconds)
+    # The same predictions (prediction is deterministic) resume an interrupted evaluation; others
+    # (another checkpoint) replace it.
+    stale = _recorded_fingerprint(evaluation) != run_fingerprint(source, dataset, options)
     summary = timed(
         "evaluate",
         lambda: run_evaluation(
-            load_dataset(data),
-            open_source(str(predictions)),
-            evaluation,
-            EvalOptions(physics=True, settle_seconds=settle_seconds),
-            workers=workers,
-            overwrite=True,
-            progress=progress,
+            dataset, source, evaluation, options, workers=workers, overwrite=stale, progress=progress
         ),
     )
     _stage(5, "writing the physical-plausibility report")

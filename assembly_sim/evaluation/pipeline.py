@@ -291,7 +291,9 @@ def record_row(rec: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"id": rec["id"], "category": rec["category"], "n_parts": rec["n_parts"]}
     for k in ("scd", "pa", "sr", "kt"):
         row[k] = geo[k]
-    row["max_part_cd"] = max(geo["part_cd"]) if geo["part_cd"] else None
+    # A distance that overflowed is stored as null (JSON has no infinity): it is the largest.
+    cds = geo["part_cd"] or []
+    row["max_part_cd"] = None if not cds or None in cds else max(cds)
     for which, tag in (("prediction", "pred"), ("ground_truth", "gt")):
         p = (rec.get("physics") or {}).get(which) or {}
         row[f"{tag}_n_interpenetrating_pairs"] = len(p["interpenetrating_pairs"]) if p else None
@@ -354,20 +356,34 @@ def _fingerprint(source: PredictionSource, dataset: Any, options: EvalOptions) -
     return {"fingerprint": digest, **body}
 
 
-def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool) -> None:
-    """Refuse to mix runs; with ``overwrite`` clear this pipeline's own outputs first."""
+def run_fingerprint(source: PredictionSource, dataset: Any, options: EvalOptions) -> str:
+    """The fingerprint ``run.json`` records for these inputs: a rerun with the same one resumes."""
+    return _fingerprint(source, dataset, options)["fingerprint"]
+
+
+def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool, keep: Path | None = None) -> None:
+    """Refuse to mix runs; with ``overwrite`` clear this pipeline's own outputs first.
+
+    ``keep`` (the predictions file being evaluated) is never deleted, even when it is the
+    folder's own ``predictions.json``.
+    """
     if out.exists() and not out.is_dir():
         raise UserError("output path exists and is not a folder", out)
     out.mkdir(parents=True, exist_ok=True)
     run_path = out / RUN
     if overwrite:
         for name in OUTPUTS:
-            (out / name).unlink(missing_ok=True)
+            path = out / name
+            if keep is not None and path.exists() and keep.exists() and path.samefile(keep):
+                continue
+            path.unlink(missing_ok=True)
         shutil.rmtree(out / "report_files", ignore_errors=True)
     elif run_path.exists():
         try:
             old = json.loads(run_path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError):
+            if not isinstance(old, dict):
+                raise TypeError
+        except (json.JSONDecodeError, UnicodeDecodeError, TypeError):
             raise UserError(
                 "run.json is unreadable; rerun with --overwrite to start afresh", run_path
             ) from None
@@ -383,12 +399,29 @@ def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool) -> None:
     atomic_io.write_json(run_path, run)
 
 
-def _load_existing(path: Path) -> list[dict]:
+RESULT_KEYS = ("id", "category", "n_parts", "geometry")
+GEOMETRY_KEYS = ("scd", "pa", "sr", "kt", "part_cd")
+
+
+def check_records(
+    records: list[Any], path: Path, keys: tuple[str, ...] = RESULT_KEYS, hint: str = ""
+) -> list[dict]:
+    """``records`` when each is an object with ``keys`` and a string ``id``, else :class:`UserError`."""
+    for k, r in enumerate(records):
+        ok = isinstance(r, dict) and all(key in r for key in keys) and isinstance(r["id"], str)
+        if ok and "geometry" in keys:
+            ok = isinstance(r["geometry"], dict) and all(g in r["geometry"] for g in GEOMETRY_KEYS)
+        if not ok:
+            raise UserError(f"record {k + 1} is not an evaluation record{hint}", path)
+    return records
+
+
+def _load_existing(path: Path, keys: tuple[str, ...] = RESULT_KEYS) -> list[dict]:
     """Records already written; rewrites the file without a truncated last line if there is one."""
     if not path.exists():
         return []
     try:
-        records = atomic_io.read_jsonl(path)
+        records = check_records(atomic_io.read_jsonl(path), path, keys, "; pass --overwrite to start afresh")
     except json.JSONDecodeError:
         raise UserError(
             "a record before the last line is corrupt; pass --overwrite to start afresh", path
@@ -550,7 +583,9 @@ def run_evaluation(
             Default: on when the real physics judge runs.
     Returns:
         The summary (also written to ``summary.json``) with ``"n_evaluated"``, ``"n_skipped"``
-        (dataset ids without a prediction), ``"failed"`` ({id: message}) and ``"complete"``.
+        (dataset ids without a prediction), ``"failed"`` ({id: message}) and ``"complete"``;
+        plus ``"input_errors"`` (not in the file): the failed ids whose own files are bad (an
+        unreadable assembly, a prediction that does not fit it), not the evaluation.
     """
     if workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
@@ -560,6 +595,8 @@ def run_evaluation(
         raise UserError(f"unknown metrics mode {options.mode!r}")
     if not math.isfinite(options.threshold) or options.threshold <= 0:
         raise UserError(f"--threshold must be a positive number, got {options.threshold}")
+    if len(dataset) == 0:
+        raise UserError("dataset has no assemblies", dataset.root)
     out = Path(out_dir)
     skipped = source.check(dataset)
     run = {
@@ -569,20 +606,21 @@ def run_evaluation(
         "seed": getattr(source, "seed", None),
         "dataset": str(Path(dataset.root).resolve()),
     }
-    _prepare_out_dir(out, run, overwrite)
+    _prepare_out_dir(out, run, overwrite, source.path if isinstance(source, FileSource) else None)
     if isinstance(source, FileSource):
         copy = out / "predictions.json"
         if not copy.exists():
             atomic_io.write_bytes(copy, source.path.read_bytes())
     results_path = out / RESULTS
     records = _load_existing(results_path)
-    _load_existing(out / DETAILS)  # drops a truncated last line before more is appended
+    _load_existing(out / DETAILS, ("id",))  # drops a truncated last line before more is appended
     done = {r["id"] for r in records}
     wanted = source.ids()
     todo = [k for k in dataset.ids if (wanted is None or k in wanted) and k not in done]
     if done:
         log(f"resuming: {len(done)} assemblies already in {results_path}, {len(todo)} to go")
     failed: dict[str, str] = {}
+    input_errors: list[str] = []
 
     def jobs() -> Iterator[tuple]:
         for k in todo:
@@ -591,6 +629,7 @@ def run_evaluation(
                 pred = source.predict(asm)
             except UserError as err:
                 failed[k] = str(err)
+                input_errors.append(k)
                 log(f"{k}: {err}")
                 bar.update(1)
                 continue
@@ -620,7 +659,7 @@ def run_evaluation(
         bar.close()
         results.close()
         _write_summary(out, dataset, records, run, options, len(skipped), failed)
-    return json.loads((out / SUMMARY).read_text(encoding="utf-8"))
+    return {**json.loads((out / SUMMARY).read_text(encoding="utf-8")), "input_errors": input_errors}
 
 
 def _write_summary(
@@ -657,4 +696,8 @@ def default_workers() -> int:
 
 def read_details(out_dir: str | Path) -> dict[str, dict]:
     """The ``details.jsonl`` entries of an output folder by id (a rerun's later entry wins)."""
-    return {d["id"]: d for d in atomic_io.read_jsonl(Path(out_dir) / DETAILS)}
+    path = Path(out_dir) / DETAILS
+    try:
+        return {d["id"]: d for d in check_records(atomic_io.read_jsonl(path), path, ("id",))}
+    except json.JSONDecodeError:
+        raise UserError("a record before the last line is corrupt", path) from None

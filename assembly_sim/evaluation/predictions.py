@@ -12,6 +12,8 @@ reported). Other keys of an entry are ignored. Validation policy (every problem 
 - an id that is not in the dataset: error (a typo must not silently shrink the evaluation);
 - a dataset id without a prediction: skipped with a warning; the count is reported;
 - the wrong number of poses, a pose that is not 7 numbers, NaN or infinity: error;
+- a translation beyond 1e6 (the shape's diagonal is 1): error; squared distances of such poses
+  overflow, and a metric that cannot be computed would silently drop out of the means;
 - a quaternion whose norm is off by more than 1e-3: error. Within 1e-3 it is renormalised
   (float32 round-off and printing to few digits are normal); a warning counts those off by more
   than 1e-6;
@@ -50,6 +52,7 @@ from assembly_sim.errors import UserError
 
 UNIT_TOLERANCE = 1e-3
 SILENT_TOLERANCE = 1e-6
+MAX_TRANSLATION = 1e6
 
 
 @dataclass
@@ -189,6 +192,13 @@ class FileSource(PredictionSource):
         bad = np.flatnonzero(~np.all(np.isfinite(poses), axis=1))
         if bad.size:
             raise UserError(f"{where}: pose of part {int(bad[0])} contains NaN or infinity", self.path)
+        far = np.flatnonzero(np.any(np.abs(poses[:, :3]) > MAX_TRANSLATION, axis=1))
+        if far.size:
+            raise UserError(
+                f"{where}: translation of part {int(far[0])} is beyond {MAX_TRANSLATION:g} "
+                "(the shape's diagonal is 1)",
+                self.path,
+            )
         norms = np.linalg.norm(poses[:, 3:], axis=1)
         off = np.abs(norms - 1.0)
         if np.any(off > UNIT_TOLERANCE):

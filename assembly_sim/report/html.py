@@ -191,8 +191,10 @@ def build_report(
         run = json.loads((out / pipeline.RUN).read_text(encoding="utf-8"))
     except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
         run = {}
+    if not isinstance(run, dict):
+        run = {}
     try:
-        records = atomic_io.read_jsonl(out / pipeline.RESULTS)
+        records = pipeline.check_records(atomic_io.read_jsonl(out / pipeline.RESULTS), out / pipeline.RESULTS)
     except json.JSONDecodeError:
         raise UserError("results.jsonl has a corrupt record", out / pipeline.RESULTS) from None
     if not records:
