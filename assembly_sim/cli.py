@@ -9,10 +9,35 @@ line and exit with status 2; Ctrl-C exits with 130 and what was written so far i
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
 
 from assembly_sim.errors import UserError
+
+
+def _output_file(path: str | None, flag: str) -> None:
+    """Refuse an output file path that is a folder before any work is done."""
+    if path is not None and Path(path).is_dir():
+        raise UserError(f"{flag} must be a file path, not a folder", path)
+
+
+def _torch_options(device: str | None, threads: int | None) -> None:
+    """Check ``--device`` and ``--threads`` before the network is built."""
+    if threads is not None and threads < 1:
+        raise UserError(f"--threads must be >= 1, got {threads}")
+    if device is None:
+        return
+    import torch
+
+    try:
+        dev = torch.device(device)
+    except RuntimeError:
+        raise UserError(f"--device {device!r} is not a torch device (e.g. cpu, cuda, cuda:1)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise UserError(f"--device {device}: CUDA is not available on this machine")
 
 
 def _add_generate(sub: argparse._SubParsersAction) -> None:
@@ -136,6 +161,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     print(pipeline.format_summary(summary))
     print(f"results: {args.out} ({summary['n_evaluated']} evaluated, {summary['n_skipped']} without a "
           f"prediction, {len(summary['failed'])} failed)")
+    if summary.get("input_errors"):
+        return 2  # some assemblies or predictions are bad input: the user has something to fix
     return 1 if summary["failed"] else 0
 
 
@@ -176,9 +203,13 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
-    if args.timeout <= 0:
-        raise UserError(f"--timeout must be positive, got {args.timeout}")
+    if not math.isfinite(args.timeout) or args.timeout <= 0:
+        raise UserError(f"--timeout must be a positive number of seconds, got {args.timeout}")
+    if args.cache is not None and Path(args.cache).exists() and not Path(args.cache).is_dir():
+        raise UserError("--cache exists and is not a folder", args.cache)
     dataset = load_dataset(args.dataset)
+    if len(dataset) == 0:
+        raise UserError("dataset has no assemblies", args.dataset)
     cache = HullCache(args.cache, timeout=args.timeout)
     s = decompose_dataset(dataset, cache, workers=args.workers, progress=not args.no_progress)
     methods = ", ".join(f"{k} {v}" for k, v in sorted(s["methods"].items())) or "none"
@@ -186,6 +217,8 @@ def _cmd_decompose(args: argparse.Namespace) -> int:
           f"{s['hits']} cached, {s['misses']} decomposed: {methods})")
     for assembly_id, err in s["failed"]:
         print(f"failed: {assembly_id}: {err}", file=sys.stderr)
+    if s.get("input_errors"):
+        return 2  # unreadable assemblies: bad input
     return 1 if s["failed"] else 0
 
 
@@ -207,6 +240,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    _torch_options(args.device, args.threads)
     from model.train import run_training
 
     summary = run_training(args.config, args.data, args.out, resume=args.resume, stage=args.stage,
@@ -233,11 +267,16 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
                    help="manual (every step) or final (final image only); must match the checkpoint")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_predict)
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
+    _output_file(args.out, "--out")
+    if Path(args.out).exists() and not args.overwrite:
+        raise UserError("already exists; pass --overwrite to replace it", args.out)
+    _torch_options(args.device, args.threads)
     from model.predict import predict_dataset
 
     s = predict_dataset(args.dataset, args.checkpoint, args.out, order=args.order,
@@ -279,8 +318,10 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.settle_seconds < 0:
+    if not math.isfinite(args.settle_seconds) or args.settle_seconds < 0:
         raise UserError(f"--settle-seconds must be >= 0, got {args.settle_seconds}")
+    _output_file(args.gif, "--gif")
+    _output_file(args.json, "--json")
     check_source(args.category, args.dataset)
     predictions = None
     if args.agent == "manual-pa":
@@ -294,6 +335,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         args.agent, predictions, category=args.category, dataset=args.dataset, episodes=args.episodes,
         seed=args.seed, choose_order=args.choose_order, physics=args.physics, reward_mode=args.reward,
         settle_seconds=args.settle_seconds, gif=args.gif, progress=not args.no_progress,
+        predictions_path=args.predictions,
     )
     print(format_summary(summary))
     if args.json:
@@ -355,11 +397,16 @@ COMMANDS = [
 ]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage block), like every other error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} -h')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every command registered."""
-    parser = argparse.ArgumentParser(
-        prog="assembly-sim", description="Physics-validated manual-guided 3D part assembly."
-    )
+    parser = _Parser(prog="assembly-sim", description="Physics-validated manual-guided 3D part assembly.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in COMMANDS:
         add(sub)

@@ -34,6 +34,7 @@ def rollout(
     gif: str | Path | None = None,
     progress: bool = True,
     max_parts: int = 20,
+    predictions_path: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run ``episodes`` episodes of ``agent`` and return per-episode records and their means.
 
@@ -43,6 +44,8 @@ def rollout(
         category, dataset: the furniture source (a dataset folder takes precedence).
         choose_order: use ``ManualAssemblyOrder-v0`` (the agent picks the parts' order).
         gif: write the first episode as an animated GIF there.
+        predictions_path: the file ``predictions`` came from, named by the :class:`UserError`
+            raised when no prediction fits the source or one does not fit its assembly.
     Returns:
         ``{"env_id", "agent", "episodes": [record, ...], "mean": {...}, "gif": path or None}``.
     """
@@ -62,7 +65,10 @@ def rollout(
         render_mode="rgb_array" if gif else None,
     )
     try:
-        pick = _episode_options(env.unwrapped.source, episodes, predictions if agent == "manual-pa" else None)
+        preds = predictions if agent == "manual-pa" else None
+        pick = _episode_options(env.unwrapped.source, episodes, preds, predictions_path)
+        if agent == "manual-pa":
+            _check_predictions(env.unwrapped.source, pick, predictions, predictions_path)
         actor = make_agent(agent, predictions, seed=seed)
         records, gif_path = [], None
         for k, options in enumerate(tqdm(pick, desc=f"rollout {agent}", unit="ep", disable=not progress)):
@@ -75,14 +81,33 @@ def rollout(
     return {"env_id": env_id, "agent": agent, "episodes": records, "mean": _means(records), "gif": gif_path}
 
 
-def _episode_options(source: Any, episodes: int, predictions: Mapping[str, Any] | None) -> list[dict]:
+def _episode_options(
+    source: Any, episodes: int, predictions: Mapping[str, Any] | None, path: str | Path | None = None
+) -> list[dict]:
     if predictions is None:
         return [{"index": k % len(source)} for k in range(episodes)]
     ids = [source.id_of(k) for k in range(len(source))]
     have = [i for i in ids if i in predictions]
     if not have:
-        raise ValueError("no assembly of the env's source has a prediction")
+        from assembly_sim.errors import UserError
+
+        raise UserError(f"no assembly of the env's source (e.g. {ids[0]!r}) has a prediction", path)
     return [{"assembly_id": have[k % len(have)]} for k in range(episodes)]
+
+
+def _check_predictions(
+    source: Any, pick: list[dict], predictions: Mapping[str, Any], path: str | Path | None
+) -> None:
+    """Raise :class:`UserError` (naming ``path``) when a chosen prediction does not fit its assembly."""
+    from assembly_sim.errors import UserError
+    from envs.agents import parse_prediction
+
+    for asm_id in dict.fromkeys(o["assembly_id"] for o in pick):
+        n = source[source.index_of(asm_id)].n_parts
+        try:
+            parse_prediction(predictions[asm_id], n, asm_id)
+        except ValueError as err:
+            raise UserError(str(err), path) from None
 
 
 def _record(result: dict[str, Any]) -> dict[str, Any]:
@@ -152,8 +177,10 @@ def check_source(category: str, dataset: str | None) -> None:
     from assembly_sim.errors import UserError
 
     if dataset is not None:
-        if not Path(dataset).is_dir():
-            raise UserError("dataset folder not found", dataset)
+        from assembly_sim.datasets.folder import load_dataset
+
+        if len(load_dataset(dataset)) == 0:  # reads the index only
+            raise UserError("dataset has no assemblies", dataset)
         return
     from assembly_sim.datasets.procedural import CATEGORIES
 
