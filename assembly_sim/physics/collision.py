@@ -355,15 +355,20 @@ def decompose_dataset(
     """Fill ``cache`` with the hulls of every part of ``dataset`` (``len(ds)``, ``ds.ids``, ``ds[i]``).
 
     CoACD already runs in subprocesses, so ``workers`` threads keep that many decompositions
-    going at once. An assembly that cannot be loaded is reported, not fatal.
+    going at once. An assembly that cannot be loaded is reported, not fatal. On Ctrl-C the
+    assemblies not started yet are dropped (what is cached stays), so the interrupt is prompt.
 
     Returns:
-        ``{"assemblies", "parts", "hits", "misses", "methods": {method: count}, "failed": [(id, error)]}``
+        ``{"assemblies", "parts", "hits", "misses", "methods": {method: count}, "failed": [(id, error)],
+        "input_errors": [ids of failed assemblies whose files could not be read]}``
     """
     from tqdm import tqdm
 
+    from assembly_sim.errors import UserError
+
     cache = cache if cache is not None else HullCache()
     failed: list[tuple[str, str]] = []
+    input_errors: list[str] = []
     parts = 0
 
     def one(i: int) -> int:
@@ -371,15 +376,24 @@ def decompose_dataset(
 
     ids = list(dataset.ids)
     bar = tqdm(total=len(ids), desc="decompose", unit="assembly", disable=not progress)
-    with ThreadPoolExecutor(max_workers=max(1, int(workers))) as pool:
+    pool = ThreadPoolExecutor(max_workers=max(1, int(workers)))
+    try:
         futures = {pool.submit(one, i): ids[i] for i in range(len(ids))}
         for fut in as_completed(futures):
             try:
                 parts += fut.result()
+            except UserError as err:
+                failed.append((futures[fut], str(err)))
+                input_errors.append(futures[fut])
             except Exception as err:  # a broken assembly is reported; the others still get cached
                 failed.append((futures[fut], str(err)))
             bar.update(1)
-    bar.close()
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)  # the default waits for every queued assembly
+        raise
+    finally:
+        bar.close()
+    pool.shutdown(wait=True)
     return {
         "assemblies": len(ids),
         "parts": parts,
@@ -387,4 +401,5 @@ def decompose_dataset(
         "misses": cache.misses,
         "methods": dict(cache.methods),
         "failed": sorted(failed),
+        "input_errors": sorted(input_errors),
     }
