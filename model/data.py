@@ -21,6 +21,7 @@ never silently reused. :func:`collate` pads a list of samples into a :class:`Bat
 from __future__ import annotations
 
 import json
+import zipfile
 import zlib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -185,7 +186,7 @@ def _cache_valid(path: Path, key: str) -> bool:
     try:
         with np.load(path, allow_pickle=False) as z:
             return str(z["key"]) == key
-    except (OSError, ValueError, KeyError, EOFError, zlib.error):
+    except (OSError, ValueError, KeyError, EOFError, zlib.error, zipfile.BadZipFile):
         return False  # damaged or from an older version: rebuild
 
 

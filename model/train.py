@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
-from model.checkpoint import build_models, load_state, save_checkpoint, save_state
+from model.checkpoint import build_models, load_state, load_state_into, save_checkpoint, save_state
 from model.config import RunConfig, TrainConfig, load_config
 from model.data import AssemblyDataset, Batch, build_cache, collate, subsample_points
 from model.losses import assembly_metrics, pose_losses
@@ -296,9 +296,11 @@ def train_stage(
     opt = torch.optim.AdamW(params, lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     start, history = 0, []
     if state_path.exists():
-        state = load_state(state_path)
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
+        state = read_state(state_path, model)
+        try:
+            opt.load_state_dict(state["optimizer"])
+        except (ValueError, KeyError, TypeError) as err:
+            raise UserError(f"optimiser state does not fit this run ({err})", state_path) from None
         start, history = int(state["epoch"]), list(state["history"])
     if start >= tcfg.epochs:
         return history[-1] if history else {}
@@ -417,7 +419,48 @@ def _prepare_run_dir(out: Path, cfg: RunConfig, resume: bool, stages: tuple[str,
 
 def _epochs_done(out: Path, stage: str) -> int:
     path = out / stage / "state.pt"
-    return int(load_state(path)["epoch"]) if path.exists() else 0
+    return int(read_state(path)["epoch"]) if path.exists() else 0
+
+
+STATE_KEYS = ("model", "optimizer", "epoch", "history")
+
+
+def read_state(path: Path, model: nn.Module | None = None) -> dict[str, Any]:
+    """A stage's training state, its weights loaded into ``model`` when given.
+
+    A file that is not a training state, or weights of another network, raise :class:`UserError`.
+    """
+    state = load_state(path)
+    if not isinstance(state, dict) or not all(k in state for k in STATE_KEYS):
+        raise UserError("not a training state written by 'assembly-sim train'", path)
+    if model is not None:
+        load_state_into(model, state["model"], path)
+    return state
+
+
+def _read_split(path: Path, ids: list[str]) -> tuple[list[str], list[str]]:
+    """The run's ``split.json``; unreadable, or naming assemblies the dataset lacks: :class:`UserError`."""
+    try:
+        split = json.loads(path.read_text(encoding="utf-8"))
+        train_ids, val_ids = list(split["train"]), list(split["val"])
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
+        raise UserError("unreadable split; delete it to draw the split again", path) from None
+    missing = sorted(set(train_ids + val_ids) - set(ids))
+    if missing:
+        raise UserError(
+            f"lists {len(missing)} assemblies the dataset lacks (e.g. {missing[0]!r}); "
+            "train on the dataset the run started with, or choose another --out",
+            path,
+        )
+    return train_ids, val_ids
+
+
+def _read_steps(path: Path) -> dict[str, np.ndarray] | None:
+    """Saved predicted steps, or None when absent or damaged (they are recomputed then)."""
+    try:
+        return {str(k): np.asarray(v, dtype=np.int64) for k, v in json.loads(path.read_text()).items()}
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, AttributeError, TypeError, ValueError):
+        return None
 
 
 def predicted_steps_for(
@@ -496,8 +539,7 @@ def run_training(
         raise UserError("dataset has no assemblies", data)
     split_path = out / "split.json"
     if split_path.exists():
-        split = json.loads(split_path.read_text(encoding="utf-8"))
-        train_ids, val_ids = split["train"], split["val"]
+        train_ids, val_ids = _read_split(split_path, ds.ids)
     else:
         train_ids, val_ids = _split(ds.ids, cfg)
         if dist.main:
@@ -531,7 +573,7 @@ def run_training(
         )
     order_done = _epochs_done(out, "order") >= cfg.order_train.epochs
     if cfg.uses_order and (out / "order" / "state.pt").exists():
-        models["order"].load_state_dict(load_state(out / "order" / "state.pt")["model"])
+        read_state(out / "order" / "state.pt", models["order"])
         models["order"].to(dev)
         trained["order"] = models["order"]
     if dist.main and trained:
@@ -550,8 +592,9 @@ def run_training(
                     out,
                 )
             steps_path = out / "order" / "predicted_steps.json"
-            if steps_path.exists():
-                override = {k: np.asarray(v) for k, v in json.loads(steps_path.read_text()).items()}
+            saved = _read_steps(steps_path)
+            if saved is not None:
+                override = saved
             else:
                 raw = predicted_steps_for(
                     trained["order"],
@@ -576,7 +619,7 @@ def run_training(
             stop_after_epochs,
         )
     if (out / "pose" / "state.pt").exists():
-        models["pose"].load_state_dict(load_state(out / "pose" / "state.pt")["model"])
+        read_state(out / "pose" / "state.pt", models["pose"])
         trained["pose"] = models["pose"]
     if dist.main and trained:
         save_checkpoint(out / "model.safetensors", cfg, trained)
