@@ -423,10 +423,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"assembly-sim {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(
-            f"assembly-sim {args.command}: interrupted; finished work is kept, rerun to resume",
-            file=sys.stderr,
-        )
+        how = "rerun with --resume to resume" if args.command == "train" else "rerun to resume"
+        print(f"assembly-sim {args.command}: interrupted; finished work is kept, {how}", file=sys.stderr)
         return 130
 
 

@@ -434,7 +434,8 @@ def test_train_interrupted_resumes_with_resume(data, tmp_path, monkeypatch, caps
 
     run_dir = tmp_path / "run"
     interrupt_after(monkeypatch, train, "order_step", 2)  # one batch per epoch: epoch 2's batch
-    assert run(capsys, *_train(data, run_dir, tmp_path))[0] == 130
+    rc, lines = run(capsys, *_train(data, run_dir, tmp_path))
+    assert rc == 130 and lines[-1].endswith("rerun with --resume to resume")
     log = (run_dir / "order" / "log.csv").read_text()
     assert log.count("\n") == 2  # header + epoch 1
     monkeypatch.undo()
