@@ -84,10 +84,14 @@ class DataConfig:
     Attributes:
         views: which rendered manual to read: ``"single"`` (every step from view 0) or
             ``"multi"`` (random cube views, as ``assembly-sim render --views multi``).
-        encoder_points: points per part fed to the PointNet while training (a random subset
-            of the 1000; all 1000 at inference).
+        encoder_points: points per part fed to the PointNet: a random subset of the 1000 while
+            training, the first ones at inference (the datasets store points in farthest-point
+            order, so a prefix is itself an even covering; max-pooling sees as many points as in
+            training).
         loss_points: points per part used by the per-part losses (random subset).
         shape_loss_points: points per part in the whole-shape chamfer loss.
+        val_points: points per part in the validation metrics while training (the first ones;
+            ``assembly-sim evaluate`` always uses all of them).
         val_fraction: share of the training folder held out for validation.
         max_val: cap on the number of validation assemblies.
         num_workers: DataLoader worker processes.
@@ -99,6 +103,7 @@ class DataConfig:
     encoder_points: int = 256
     loss_points: int = 256
     shape_loss_points: int = 128
+    val_points: int = 256
     val_fraction: float = 0.1
     max_val: int = 200
     num_workers: int = 0
@@ -239,7 +244,7 @@ def validate_config(cfg: RunConfig, source: str = "<config>") -> None:
     if m.order_temperature <= 0 or m.pe_temperature <= 0:
         raise UserError("temperatures must be positive", source)
     d = cfg.data
-    if min(d.encoder_points, d.loss_points, d.shape_loss_points) < 1:
+    if min(d.encoder_points, d.loss_points, d.shape_loss_points, d.val_points) < 1:
         raise UserError("data point counts must be at least 1", source)
     if not 0.0 <= d.val_fraction < 1.0:
         raise UserError("data.val_fraction must be in [0, 1)", source)

@@ -349,3 +349,12 @@ def subsample_points(
         return points
     idx = torch.rand(b, n, p, generator=generator).argsort(dim=-1)[..., :count].to(points.device)
     return torch.gather(points, 2, idx[..., None].expand(b, n, count, 3))
+
+
+def encoder_points(points: torch.Tensor, cfg: RunConfig) -> torch.Tensor:
+    """The points the encoders see at inference: the first ``data.encoder_points`` of each part.
+
+    ``(B, N, P, 3)`` -> ``(B, N, min(P, encoder_points), 3)``; stored points are in farthest-point
+    order, so the prefix covers each part evenly.
+    """
+    return points[:, :, : cfg.data.encoder_points]

@@ -23,7 +23,7 @@ from assembly_sim import atomic_io
 from assembly_sim import pose as P
 from assembly_sim.errors import UserError
 from model.config import RunConfig
-from model.data import Batch, collate, make_sample, manual_folder_name, render_hint
+from model.data import Batch, collate, encoder_points, make_sample, manual_folder_name, render_hint
 from model.order import OrderModel, order_from_steps, predict_steps
 
 ORDER_MODES = ("predicted", "gt", "none")
@@ -66,13 +66,14 @@ def infer_batch(
 ) -> tuple[list[np.ndarray] | None, torch.Tensor]:
     """Steps (per manual; None for ``order="none"``) and poses ``(B, N, 7)`` of a batch."""
     images = batch.float_images()
+    points = encoder_points(batch.points, cfg)
     steps_list = None
     input_steps = batch.gt_steps
     if order == "predicted":
         order_model: OrderModel = models["order"]
         steps_list = predict_steps(
             order_model,
-            batch.points,
+            points,
             batch.part_mask,
             batch.group_ids,
             images,
@@ -84,9 +85,7 @@ def infer_batch(
             input_steps[b, : len(s)] = torch.as_tensor(s, device=input_steps.device)
     elif order == "gt":
         steps_list = [batch.gt_steps[b, :n].cpu().numpy() for b, n in enumerate(batch.n_parts)]
-    poses = models["pose"](
-        batch.points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance
-    )
+    poses = models["pose"](points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance)
     return steps_list, poses
 
 

@@ -44,7 +44,7 @@ from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from model.checkpoint import build_models, load_state, load_state_into, save_checkpoint, save_state
 from model.config import RunConfig, TrainConfig, load_config
-from model.data import AssemblyDataset, Batch, build_cache, collate, subsample_points
+from model.data import AssemblyDataset, Batch, build_cache, collate, encoder_points, subsample_points
 from model.losses import assembly_metrics, pose_losses
 from model.order import info_nce, sample_positive_pairs
 
@@ -186,7 +186,7 @@ def validate_order(model: nn.Module, loader: Any, cfg: RunConfig, device: torch.
         batch = batch.to(device)
         pred = predict_steps(
             core,
-            batch.points,
+            encoder_points(batch.points, cfg),
             batch.part_mask,
             batch.group_ids,
             batch.float_images(),
@@ -213,21 +213,26 @@ def validate_order(model: nn.Module, loader: Any, cfg: RunConfig, device: torch.
 
 @torch.no_grad()
 def validate_pose(model: nn.Module, loader: Any, cfg: RunConfig, device: torch.device) -> dict[str, float]:
-    """PA, SR and SCD on the validation manuals (their steps as the dataset feeds them)."""
+    """PA, SR and SCD on the validation manuals (their steps as the dataset feeds them).
+
+    Metrics use the first ``data.val_points`` points of each part, which keeps validation cheap;
+    ``assembly-sim evaluate`` gives the exact figures on all points.
+    """
     core = model.module if hasattr(model, "module") else model
     core.eval()
     pa, sr, scd = [], [], []
     for batch in loader:
         batch = batch.to(device)
         pred = core(
-            batch.points,
+            encoder_points(batch.points, cfg),
             batch.part_mask,
             batch.float_images(),
             batch.step_mask,
             batch.input_steps,
             batch.instance,
         )
-        m = assembly_metrics(pred, batch.poses, batch.points, batch.group_ids, batch.part_mask)
+        pts = batch.points[:, :, : cfg.data.val_points]
+        m = assembly_metrics(pred, batch.poses, pts, batch.group_ids, batch.part_mask)
         pa += m["pa"].tolist()
         sr += m["sr"].tolist()
         scd += m["scd"].tolist()
@@ -481,7 +486,7 @@ def predicted_steps_for(
             batch = batch.to(device)
             steps = predict_steps(
                 order_model,
-                batch.points,
+                encoder_points(batch.points, cfg),
                 batch.part_mask,
                 batch.group_ids,
                 batch.float_images(),

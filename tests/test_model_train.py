@@ -93,3 +93,36 @@ def test_dataset_without_manuals_is_a_user_error(tmp_path):
     data = write_box_dataset(tmp_path / "raw", render=False)
     with pytest.raises(UserError, match="assembly-sim render"):
         run_training("tiny", data, tmp_path / "run", cache=tmp_path / "cache", progress=False)
+
+
+@pytest.mark.slow
+def test_torchrun_two_processes(box_data, tmp_path):
+    """DistributedDataParallel on CPU (gloo): two ranks train and rank 0 writes the run."""
+    import subprocess
+    import sys
+
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc_per_node=2",
+        "-m",
+        "assembly_sim.cli",
+        "train",
+        "--config",
+        "tiny",
+        "--data",
+        str(box_data),
+        "--out",
+        str(tmp_path / "run"),
+        "--cache",
+        str(tmp_path / "cache"),
+        "--no-progress",
+        "--threads",
+        "1",
+    ]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "run" / "model.safetensors").exists()
+    assert load_state(tmp_path / "run" / "pose" / "state.pt")["epoch"] == 2
