@@ -60,12 +60,30 @@ class _ResBlock(nn.Module):
         return F.gelu(x + self.body(x))
 
 
+def grid_encoding(grid: int, dim: int, temperature: float = 100.0) -> torch.Tensor:
+    """Fixed 2D sine-cosine encoding ``(grid * grid, dim)`` of patch (row, column), row-major.
+
+    Half of the channels encode the row, half the column, each as sin/cos pairs over
+    ``dim / 4`` frequencies; values lie in [-1, 1] like the normalised features they join.
+    """
+    quarter = dim // 4
+    freq = temperature ** (-torch.arange(quarter, dtype=torch.float32) / max(1, quarter))
+    rows, cols = torch.meshgrid(torch.arange(grid), torch.arange(grid), indexing="ij")
+    parts = []
+    for coord in (rows.reshape(-1), cols.reshape(-1)):
+        angle = coord.float()[:, None] * freq
+        parts += [torch.sin(angle), torch.cos(angle)]
+    out = torch.cat(parts, dim=1)
+    return F.pad(out, (0, dim - out.shape[1]))
+
+
 class ConvPatchEncoder(nn.Module):
     """Strided CNN patch encoder: ``(M, 1, H, W)`` -> ``(M, K, D)`` with ``K = (H/2^s) * (W/2^s)``.
 
     Each stage halves the resolution (``len(channels) + 1`` halvings in all) and all but the first
-    are followed by ``res_blocks`` residual 3x3 blocks; a learned embedding of
-    the patch position is added, since where a part appears in the diagram is what locates it.
+    are followed by ``res_blocks`` residual 3x3 blocks. Where a part appears in the diagram is
+    what locates it, so every token carries its patch position from the start: a fixed 2D
+    sine-cosine encoding of (row, column) plus a learned correction.
     """
 
     def __init__(
@@ -89,7 +107,8 @@ class ConvPatchEncoder(nn.Module):
         stages += [nn.Conv2d(prev, dim, 3, stride=2, padding=1)]
         self.net = nn.Sequential(*stages)
         self.grid = image_size // 2 ** (len(channels) + 1)
-        self.pos = nn.Parameter(torch.randn(1, self.grid * self.grid, dim) * 0.02)
+        self.pos = nn.Parameter(torch.zeros(1, self.grid * self.grid, dim))
+        self.register_buffer("grid_encoding", grid_encoding(self.grid, dim)[None], persistent=False)
         self.norm = nn.LayerNorm(dim)
         self.out_dim = dim
 
@@ -101,7 +120,7 @@ class ConvPatchEncoder(nn.Module):
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """``images (M, 1, H, W)`` in [0, 1] -> patch tokens ``(M, K, D)``."""
         x = self.net(images).flatten(2).transpose(1, 2)
-        return self.norm(x + self.pos)
+        return self.norm(x) + self.grid_encoding + self.pos
 
 
 # --------------------------------------------------------------------------------------------

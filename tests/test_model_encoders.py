@@ -117,3 +117,12 @@ def test_dinov2_bad_weights_are_user_errors(tmp_path):
         load_dinov2_weights(DinoV2ViT(depth=1), other)
     with pytest.raises(UserError, match="dino_weights"):
         DinoPatchEncoder(32, 28, None)
+
+
+def test_grid_encoding_tells_patches_apart():
+    from model.encoders import grid_encoding
+
+    enc = grid_encoding(7, 64)
+    assert enc.shape == (49, 64) and float(enc.abs().max()) <= 1.0
+    d = torch.cdist(enc, enc)
+    assert float(d[~torch.eye(49, dtype=torch.bool)].min()) > 0.1  # every patch position is distinct
