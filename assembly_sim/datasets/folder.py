@@ -59,7 +59,8 @@ def save_assembly(assembly: Assembly, folder: str | Path) -> Path:
     return folder
 
 
-def _read_json(path: Path) -> dict:
+def read_json(path: Path):
+    """Parse a JSON file; a missing, unreadable or malformed file raises :class:`UserError`."""
     try:
         with open(path, encoding="utf-8") as f:
             return json.load(f)
@@ -74,7 +75,7 @@ def _read_json(path: Path) -> dict:
 def load_assembly(folder: str | Path, max_parts: int = MAX_PARTS) -> Assembly:
     """Read one assembly folder written by :func:`save_assembly`; bad content raises :class:`UserError`."""
     folder = Path(folder)
-    meta = _read_json(folder / ASSEMBLY_JSON)
+    meta = read_json(folder / ASSEMBLY_JSON)
     try:
         n = int(meta["n_parts"])
         poses = np.asarray(meta["poses"], dtype=np.float64)
@@ -217,7 +218,7 @@ def load_dataset(root: str | Path, max_parts: int = MAX_PARTS) -> Dataset:
         raise UserError("dataset folder not found", root)
     index = root / INDEX
     if index.exists():
-        meta = _read_json(index)
+        meta = read_json(index)
         if not isinstance(meta, dict) or meta.get("format") != FORMAT or not isinstance(
             meta.get("assemblies"), list
         ):

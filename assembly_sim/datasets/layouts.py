@@ -16,27 +16,17 @@ through :func:`assembly_sim.assembly.build_assembly`, which applies every other 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from assembly_sim import pose as P
 from assembly_sim.assembly import Assembly, build_assembly
+from assembly_sim.datasets.folder import Dataset, read_json
 from assembly_sim.errors import UserError
 from assembly_sim.geometry.obj import read_obj
 
 Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-
-
-def _json(path: Path):
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise UserError("file not found", path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"malformed JSON ({err})", path) from None
 
 
 def _obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -75,16 +65,16 @@ def _build(asm_id: str, category: str, meshes, where: Path, max_parts: int, **kw
 
 def load_manualpa_shape(shape_dir: Path, max_parts: int, category: str = "unknown") -> Assembly:
     """One shape of the Manual-PA release layout as an :class:`Assembly`."""
-    meta = _json(shape_dir / "meta.json")
+    meta = read_json(shape_dir / "meta.json")
     if not isinstance(meta, dict) or not meta:
         raise UserError("meta.json must map part ids to part records", shape_dir / "meta.json")
     part_ids = sorted(meta, key=lambda s: (len(s), s))
-    order_ids = _json(shape_dir / "order.json")
+    order_ids = read_json(shape_dir / "order.json")
     if sorted(map(str, order_ids)) != sorted(part_ids):
         raise UserError("order.json does not list exactly the parts of meta.json", shape_dir / "order.json")
     have_matrix = all("part_to_shape_matrix" in meta[p] for p in part_ids)
     if not have_matrix:
-        poses = _json(shape_dir / "poses.json")
+        poses = read_json(shape_dir / "poses.json")
         try:
             view0 = poses["0"]
             last = view0[max(view0, key=int)]
@@ -176,8 +166,6 @@ def load_ikea_entry(root: Path, entry: dict, max_parts: int) -> Assembly:
 
 def detect(root: Path, max_parts: int):
     """A read-only Dataset over ``root`` if it is in a known public layout, else None."""
-    from assembly_sim.datasets.folder import Dataset
-
     data = root / "data"
     if data.is_dir() and any(data.glob("*/meta.json")):
         shapes = sorted(p.parent for p in data.glob("*/meta.json"))
@@ -185,7 +173,7 @@ def detect(root: Path, max_parts: int):
         return Dataset(root, entries, lambda e: load_manualpa_shape(root / e["path"], max_parts), "manual-pa")
     main = root / "main_data.json"
     if main.exists():
-        items = _json(main)
+        items = read_json(main)
         if not isinstance(items, list):
             raise UserError("expected a list of objects", main)
         entries = []
