@@ -2,8 +2,9 @@
 
 Each command is a ``_cmd_<name>(args)`` function with a ``_add_<name>(subparsers)`` that declares
 its arguments. ``model`` and ``envs`` are imported lazily inside the commands that need them, so
-the other commands start without torch. User errors (:class:`UserError`, bad arguments) print one
-line and exit with status 2; Ctrl-C exits with 130 and what was written so far is kept.
+the other commands start without torch. User errors (:class:`UserError`, bad arguments, a path
+that cannot be created or written) print one line and exit with status 2; Ctrl-C exits with 130
+and what was written so far is kept.
 """
 
 from __future__ import annotations
@@ -421,6 +422,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except UserError as err:
         print(f"assembly-sim {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        if err.filename is None:
+            raise  # not about a file the user named: a bug, keep its traceback
+        # A path the user gave cannot be made or written (a file where a folder must go, no
+        # permission, a full disk).
+        problem = "exists and is not a folder" if isinstance(err, FileExistsError) else err.strerror
+        print(f"assembly-sim {args.command}: error: {err.filename}: {problem}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         how = "rerun with --resume to resume" if args.command == "train" else "rerun to resume"

@@ -195,6 +195,25 @@ def test_argument_errors_are_one_line_too(capsys):
     assert info.value.code == 2 and len(lines) == 1 and "invalid int value" in lines[0]
 
 
+@pytest.mark.parametrize("command", ["generate", "evaluate", "render", "rollout"])
+def test_output_path_under_a_file_is_one_line_error(data, tmp_path, capsys, command):
+    afile = tmp_path / "file"
+    afile.write_text("x")
+    below = afile / "sub"
+    argv = {
+        "generate": ["generate", "--count", "1", "--out", below],
+        "evaluate": ["evaluate", data, "--predictions", "gt", "--no-physics", "--out", below],
+        "render": ["render", data, "--overwrite", "--size", "16"],
+        "rollout": ["rollout", "--episodes", "1", "--no-physics", "--no-progress", "--json", below / "j"],
+    }[command]
+    if command == "render":  # a manual folder that is a file
+        shutil.rmtree(data / "stack2" / "manual")
+        (data / "stack2" / "manual").write_text("x")
+    rc, lines = run(capsys, *argv)
+    assert_one_line_error(rc, lines, "Not a directory")
+    assert afile.read_text() == "x"
+
+
 # ---------------------------------------------------------------------------------- generate
 
 
