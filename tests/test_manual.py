@@ -231,43 +231,44 @@ def _generated(category: str, seed: int = 0):
     return procedural.generate(category, seed)
 
 
-def _check_steps_add_their_parts(m: Manual, asm=None) -> int:
-    """Every step changes only pixels of its new part(s) (2 px slack for anti-aliasing) and draws
-    new lines, unless its new part is hidden behind earlier ones. Returns the number of hidden steps."""
-    hidden = 0
+def _check_steps_add_their_parts(m: Manual) -> None:
+    """Every step visibly adds exactly its new part(s): its difference image has line pixels, and all
+    changed pixels lie on the new part(s) (2 px slack for anti-aliasing)."""
     for k in range(m.n_steps):
+        near = dilate(m.masks[k], 2)
         changed = m.diffs[k] > 0
-        outside = changed & ~dilate(m.masks[k], 2)
+        outside = changed & ~near
         assert not outside.any(), f"step {k}: {outside.sum()} changed pixels outside the new part(s)"
-        if (m.diffs[k] > 128).sum() >= 5:
-            continue
-        # No visible lines: only acceptable when earlier parts cover (nearly) all of the new part.
-        assert asm is not None, f"step {k} adds no visible lines"
-        _, alone = render_assembly(asm, parts=m.step_parts[k], camera=m.cameras[k])
-        footprint = int((alone >= 0).sum())
-        assert footprint > 0, f"step {k}: new part is out of the picture"
-        assert m.masks[k].sum() <= 0.05 * footprint, f"step {k} adds no visible lines but is not hidden"
-        hidden += 1
-    return hidden
+        lines = (m.diffs[k] > 128) & near
+        assert lines.sum() >= 5, f"step {k} (parts {m.step_parts[k]}) adds no visible lines"
 
 
-def _check_ground_truth_manual(asm) -> int:
+def _check_ground_truth_manual(asm) -> None:
     m = render_manual(asm)
     assert m.images.shape == (asm.n_parts, 224, 224)
     assert m.step_parts == [[i] for i in asm.order] and m.views == [0] * asm.n_parts
-    hidden = _check_steps_add_their_parts(m, asm)
+    _check_steps_add_their_parts(m)
     # Step k shows exactly the parts of steps 0..k.
     for k in range(m.n_steps):
         shown = set(np.unique(m.part_masks[k]).tolist()) - {-1}
         assert shown <= set(m.order[: k + 1])
-    return hidden
 
 
 @pytest.mark.parametrize("category", ["chair", "table", "storage"])
 def test_ground_truth_manual_steps_add_exactly_their_new_parts(category):
-    hidden = sum(_check_ground_truth_manual(_generated(category, seed)) for seed in range(8))
-    if category != "storage":
-        assert hidden == 0  # open furniture: every part is visible when it is added
+    # Seeds 0..7 draw every template of each category (a block of n seeds uses each of n once).
+    for seed in range(8):
+        _check_ground_truth_manual(_generated(category, seed))
+
+
+@pytest.mark.parametrize("template", ["cabinet", "drawers", "wardrobe", "chest"])
+def test_no_closed_storage_part_is_hidden_at_its_step(template):
+    """Fronts, doors and end faces are where parts hide from view 0 (shelves behind doors, rails
+    behind drawer fronts, a handle behind the body): each of these templates, over a few seeds."""
+    from assembly_sim.datasets import procedural
+
+    for seed in (101, 202, 303):
+        _check_ground_truth_manual(procedural.generate("storage", seed, template=template))
 
 
 @pytest.mark.slow

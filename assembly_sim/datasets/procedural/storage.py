@@ -2,8 +2,16 @@
 grids and lidded chests.
 
 Cabinet bodies come from :func:`~assembly_sim.datasets.procedural.components.carcass`; doors and
-drawer fronts are overlaid on its front plane ``y = -D/2``, their edges halfway across the panels
-they cover, so every front overlaps the panels behind it and keeps a clear gap to its neighbours.
+drawer fronts are overlaid on its front plane ``y = -D/2``. Door edges lie halfway across the
+panels they cover; drawer fronts cover the sides halfway but leave the horizontal panels (bottom,
+rails, top) showing between them, so every front overlaps panels behind it and keeps a clear gap
+to its neighbours.
+
+Every part must be at least partly visible from the manual camera (view 0: front-right, above) at
+the step the ground-truth order adds it (groups bottom to top, see
+:func:`assembly_sim.geometry.sampling.ground_truth_order`), or its manual step would draw nothing.
+So no part is ever enclosed by parts placed before it: wardrobes keep an open hanging section,
+drawer rails show between the fronts and chest handles sit on the front.
 """
 
 from __future__ import annotations
@@ -46,12 +54,20 @@ def _dims(
     return _Storage(W, D, H, max(rng.uniform(*t), t_factor * tmin), tmin, tmin)
 
 
-def _body(b: Builder, rng: np.random.Generator, c: _Storage, base: str, back: bool) -> Carcass:
-    """A carcass with the chosen base and, optionally, a back panel."""
+def _body(
+    b: Builder, rng: np.random.Generator, c: _Storage, base: str, back: bool, distinct_top: bool = False
+) -> Carcass:
+    """A carcass with the chosen base and, optionally, a back panel.
+
+    ``distinct_top`` makes the top overhang when it would otherwise be the twin of a full-size
+    bottom on legs: that pair is one group at mid height, placed before the back, which it hides
+    in a body filled with drawers.
+    """
     back_t = max(rng.uniform(0.008, 0.015), c.tmin) if back else 0.0
     height = rng.uniform(0.05, 0.1) if base == "plinth" else rng.uniform(0.08, 0.2)
     leg_w = max(rng.uniform(0.03, 0.05), 1.2 * c.tmin)
-    overhang = rng.uniform(0.005, 0.03) if rng.random() < 0.4 else 0.0
+    force = distinct_top and base == "legs"
+    overhang = rng.uniform(0.005, 0.03) if (rng.random() < 0.4 or force) else 0.0
     body = carcass(
         b, c.W, c.D, c.H, c.t, back_t, base, height, leg_w, overhang, kick_setback=rng.uniform(0.0, 0.03)
     )
@@ -83,15 +99,24 @@ def _doors(
     n: int,
     handles: bool,
     handle_h: tuple[float, float],
+    span: tuple[float, float] | None = None,
+    behind: tuple[int, ...] = (),
 ) -> None:
-    """``n`` (1 or 2) overlay doors on the front, with optional vertical bar handles near the opening edge."""
+    """``n`` (1 or 2) overlay doors on the front, with optional vertical bar handles near the opening edge.
+
+    The doors cover ``span`` in x (default: the whole front, halfway across the sides); a single
+    door hinges on the left. ``behind`` lists panels besides the carcass's that a door may rest on
+    (a divider its edge crosses).
+    """
     td = max(rng.uniform(0.016, 0.025), c.tmin)
     edge = c.t / 2
     z0, z1 = body.z_front_lo + edge, c.H - edge
+    x_lo, x_hi = span if span is not None else (-c.W / 2 + edge, c.W / 2 - edge)
     if n == 1:
-        spans = [(-c.W / 2 + edge, c.W / 2 - edge)]
+        spans = [(x_lo, x_hi)]
     else:
-        spans = [(-c.W / 2 + edge, -c.clear / 2), (c.clear / 2, c.W / 2 - edge)]
+        mid = 0.5 * (x_lo + x_hi)
+        spans = [(x_lo, mid - c.clear / 2), (mid + c.clear / 2, x_hi)]
     door = prim.box((spans[0][1] - spans[0][0], td, z1 - z0))
     hw, hd = max(rng.uniform(0.015, 0.025), c.tmin), max(rng.uniform(0.02, 0.03), c.tmin)
     hh = rng.uniform(*handle_h)
@@ -99,7 +124,7 @@ def _doors(
     zh = z0 + (z1 - z0) * rng.uniform(0.45, 0.75)
     zh = min(zh, z1 - hh / 2 - 0.02)
     handle = prim.box((hw, hd, hh))
-    panels = [body.top, body.bottom, *body.sides]
+    panels = [body.top, body.bottom, *body.sides, *behind]
     for k, (x0, x1) in enumerate(spans):
         d = b.add(door, "door", at=(0.5 * (x0 + x1), -c.D / 2 - td / 2, 0.5 * (z0 + z1)))
         b.join_flush(d, panels)
@@ -172,8 +197,13 @@ def cabinet(rng: np.random.Generator, max_parts: int) -> Builder:
 
 
 def drawers(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Chest of drawers: carcass with back, dividers, and per drawer a box and an overlay front."""
-    # Thicker panels so a front's edge, halfway across a divider, still leaves an overlap.
+    """Chest of drawers: carcass with back, dividers (rails), and per drawer a box and a front.
+
+    The fronts overlay the sides but stop a clear gap short of the bottom, the rails and the top:
+    with equal drawers the rails' mean height ties with the fronts' and the fronts come first in
+    the ground-truth order, so rails hidden behind the fronts would add invisible steps.
+    """
+    # Thicker panels: the rails show between the fronts.
     c = _dims(rng, (0.4, 1.2), (0.35, 0.55), (0.5, 1.3), t_factor=1.6)
     b = Builder()
     base = _base_choice(rng, ("floor", "plinth", "legs"))
@@ -196,12 +226,14 @@ def drawers(rng: np.random.Generator, max_parts: int) -> Builder:
             k -= 1
         else:
             raise DoesNotFit(f"a chest of drawers needs {total} parts, more than max_parts={max_parts}")
-    body = _body(b, rng, c, base, back=True)
+    body = _body(b, rng, c, base, back=True, distinct_top=True)
     free = body.z_hi - body.z_lo - (k - 1) * c.t
     weights = 1.0 + (0.35 * np.arange(k)[::-1] if graduated else np.zeros(k))
     heights = free * weights / weights.sum()
     depth = body.y_back + c.D / 2
-    divider = prim.box((2 * body.x_in, depth, c.t))
+    # Rails stop a clear gap short of the back, so they are not the bottom's twins: in their group the
+    # bottom would come at the rails' mean height, after the boxes that hide it.
+    divider = prim.box((2 * body.x_in, depth - c.clear, c.t))
     tf = max(rng.uniform(0.016, 0.025), c.tmin)
     g = c.clear
     hw = rng.uniform(0.1, 0.25) * c.W
@@ -209,7 +241,6 @@ def drawers(rng: np.random.Generator, max_parts: int) -> Builder:
     handle = prim.box((hw, hd, hh))
     below = body.bottom
     z = body.z_lo
-    edges = [body.z_front_lo + c.t / 2]
     for j in range(k):
         hj = heights[j]
         box_h = hj - g
@@ -217,48 +248,64 @@ def drawers(rng: np.random.Generator, max_parts: int) -> Builder:
         box_idx = b.add(
             drawer, "drawer_box", at=(0, -c.D / 2 + (depth - g) / 2, z + box_h / 2), joins=[below]
         )
-        top_edge = z + hj + c.t / 2 if j < k - 1 else c.H - c.t / 2
-        z0, z1 = edges[-1] + g / 2, top_edge - g / 2
+        # The opening z..z+hj less a clear gap at both ends: the panels above and below stay visible.
+        z0, z1 = z + g, z + hj - g
         front = prim.box((c.W - c.t, tf, z1 - z0))
         f = b.add(front, "drawer_front", at=(0, -c.D / 2 - tf / 2, 0.5 * (z0 + z1)), joins=[box_idx])
-        edges.append(top_edge)
         if handles:
             b.add(handle, "handle", at=(0, -c.D / 2 - tf - hd / 2, 0.5 * (z0 + z1)), joins=[f])
-        panels = [*body.sides, below]
+        b.join_flush(f, body.sides)
         if j < k - 1:
-            below = b.add(
-                divider, "divider", at=(0, body.y_back - depth / 2, z + hj + c.t / 2), joins=body.sides
-            )
-            b.join(below, body.back)
-            panels.append(below)
-        else:
-            panels.append(body.top)
-        b.join_flush(f, panels)
+            yd = -c.D / 2 + (depth - c.clear) / 2
+            below = b.add(divider, "divider", at=(0, yd, z + hj + c.t / 2), joins=body.sides)
         z += hj + c.t
     b.params.update(drawers=k, graduated=graduated, handles=handles)
     return b
 
 
 def wardrobe(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Tall wardrobe: carcass with back, hat shelf, hanging rail, two doors, optional handles."""
+    """Tall wardrobe: carcass with back and hat shelf; below it a divider between a cupboard behind
+    a door on the left and an open hanging section with a rail on the right; optional door handle.
+
+    The rail and the shelf sit above the door's mid-height, so the ground-truth order adds them
+    after the door: a door across the whole front would hide them, the open section shows them.
+    """
     c = _dims(rng, (0.8, 1.4), (0.5, 0.62), (1.6, 2.1))
     b = Builder()
-    # No plinth: a kick board between the sides would be as long as the rail, an accidental twin.
-    base = _base_choice(rng, ("floor", "legs"))
+    base = _base_choice(rng, ("floor", "plinth", "legs"))
     handles = rng.random() < 0.7
     counts = fit_budget(
-        9, {"handles": 2 * handles, "base": _BASE_PARTS[base]}, [("handles", 0), ("base", 0)], max_parts
+        9, {"handles": int(handles), "base": _BASE_PARTS[base]}, [("handles", 0), ("base", 0)], max_parts
     )
     body = _body(b, rng, c, _BASE_OF_COUNT[counts["base"]], back=True)
     zs = body.z_hi - rng.uniform(0.25, 0.35)
-    _shelves(b, c, body, 1, c.clear, 2 * zs - body.z_hi, body.z_hi)
+    (shelf,) = _shelves(b, c, body, 1, c.clear, 2 * zs - body.z_hi, body.z_hi)
     shelf_bottom = zs - c.t / 2
+    # The cupboard is on the left: the open section on the right faces the view-0 camera (front
+    # right), which sees its rail and shelf plainly, not as a sliver past the door's edge.
+    closed = rng.uniform(0.4, 0.6) * (2 * body.x_in - c.t)
+    xd = -body.x_in + closed + c.t / 2
+    body_d = body.y_back + c.D / 2
+    divider = b.add(
+        prim.box((c.t, body_d, shelf_bottom - body.z_lo)),
+        "divider",
+        at=(xd, 0.5 * (body.y_back - c.D / 2), 0.5 * (body.z_lo + shelf_bottom)),
+        joins=[body.bottom, body.back, shelf],
+    )
+    x_div = xd + c.t / 2
     rr = max(rng.uniform(0.012, 0.02), c.tmin / 2)
     zr = shelf_bottom - rng.uniform(0.06, 0.1) - rr
-    rail = prim.cylinder(rr, 2 * body.x_in, 16)
+    rail = prim.cylinder(rr, body.x_in - x_div, 16)
     yr = 0.5 * (body.y_back - c.D / 2)
-    b.add(rail, "rail", at=(0, yr, zr), rotation=prim.rotation_to_axis("x"), joins=body.sides)
-    _doors(b, rng, c, body, 2, bool(counts["handles"]), (0.2, 0.4))
+    b.add(
+        rail,
+        "rail",
+        at=(0.5 * (x_div + body.x_in), yr, zr),
+        rotation=prim.rotation_to_axis("x"),
+        joins=[divider, body.sides[1]],
+    )
+    span = (-c.W / 2 + c.t / 2, xd)
+    _doors(b, rng, c, body, 1, bool(counts["handles"]), (0.2, 0.4), span=span, behind=(divider,))
     return b
 
 
@@ -327,12 +374,17 @@ def cube_grid(rng: np.random.Generator, max_parts: int) -> Builder:
 
 
 def chest(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Lidded storage chest (blanket box): body and lid; optional feet and side handles."""
+    """Lidded storage chest (blanket box): body and lid; optional feet and front handles.
+
+    The handles (one central pull or a pair near the ends) sit on the front: the ground-truth
+    order adds them after the body, which would hide a handle on the far (left) end.
+    """
     c = _dims(rng, (0.6, 1.1), (0.35, 0.6), (0.35, 0.6))
     b = Builder()
     feet, handles = rng.random() < 0.3, rng.random() < 0.3
+    n_handles = 2 if rng.random() < 0.5 else 1
     counts = fit_budget(
-        2, {"feet": 4 * feet, "handles": 2 * handles}, [("handles", 0), ("feet", 0)], max_parts
+        2, {"feet": 4 * feet, "handles": n_handles * handles}, [("handles", 0), ("feet", 0)], max_parts
     )
     lt = max(rng.uniform(0.025, 0.05), c.tmin)
     ol = rng.uniform(0.0, 0.03)
@@ -353,12 +405,14 @@ def chest(rng: np.random.Generator, max_parts: int) -> Builder:
         four(b, shape, "foot", c.W / 2 - inset - fw / 2, c.D / 2 - inset - fw / 2, hf / 2, [body])
     if counts["handles"]:
         hd, hh = max(rng.uniform(0.02, 0.035), c.tmin), max(rng.uniform(0.02, 0.04), c.tmin)
-        hw = min(rng.uniform(0.08, 0.16), c.D - 2 * corner - 0.02)
+        hw = min(rng.uniform(0.08, 0.16), 0.18 * c.W)
         zh = c.H - lt - rng.uniform(0.06, 0.12) - hh / 2
-        handle = prim.box((hd, hw, hh))
-        for sx in (-1, 1):
-            b.add(handle, "handle", at=(sx * (c.W / 2 + hd / 2), 0, zh), joins=[body])
-    b.params.update(feet=bool(counts["feet"]), handles=bool(counts["handles"]))
+        handle = prim.box((hw, hd, hh))
+        # A pair stands in from the ends, on the flat of the front (clear of rounded corners).
+        xh = c.W / 2 - corner - rng.uniform(0.08, 0.15) * c.W - hw / 2
+        for x in [0.0] if counts["handles"] == 1 else [-xh, xh]:
+            b.add(handle, "handle", at=(x, -c.D / 2 - hd / 2, zh), joins=[body])
+    b.params.update(feet=bool(counts["feet"]), handles=counts["handles"])
     return b
 
 
