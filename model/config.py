@@ -41,9 +41,15 @@ class ModelConfig:
         multi_part: steps add whole groups of equivalent parts (similarity is groups x steps).
         use_pe: sinusoidal step encodings on steps and parts (False: the "w/o order" baseline).
         rope: rotary position embedding in the part self-attention (positions = steps).
+        step_attention_bias: initial value of a learned per-head bonus added to the cross-attention
+            logits of the tokens of each part's own step (0: none, as the paper, whose guidance
+            is only the added encodings); a few units make training from scratch much faster.
         pe_temperature: tau_p of the sinusoidal encoding.
         instance_encoding: add a learned embedding of each part's index inside its group, so
             identical parts can be told apart without order (Image-PA's instance encoding).
+        drop_empty_patches: the decoder cross-attends only to patch tokens whose pixels hold a
+            line (about 15% of a difference image); blank paper tells nothing about a part and
+            costs most of the attention work. False attends to all N*K tokens as the paper.
         max_parts: the most parts (and steps) an input may have.
         order_model: train and use the permutation-learning model.
         order_temperature: tau of the order similarity and InfoNCE loss.
@@ -68,8 +74,10 @@ class ModelConfig:
     multi_part: bool = False
     use_pe: bool = True
     rope: bool = True
+    step_attention_bias: float = 0.0
     pe_temperature: float = 10000.0
     instance_encoding: bool = False
+    drop_empty_patches: bool = False
     max_parts: int = 20
     order_model: bool = True
     order_temperature: float = 0.75

@@ -399,3 +399,16 @@ class StepEncoder(nn.Module):
         prev = torch.cat([blank.expand(b, 1, -1, -1), tokens[:, :-1]], dim=1)
         fused = self.fuse(torch.cat([prev, tokens], dim=-1))
         return fused * step_mask[:, :, None, None]
+
+    def occupancy(self, images: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
+        """``(B, S, K)`` bool: patches whose pixels hold any line (in a multi-view pair: either image's).
+
+        A difference image is mostly empty paper; only the few patches a new part touches say
+        anything about it.
+        """
+        b, s = step_mask.shape
+        grid = int(round(self.num_patches**0.5))
+        occ = F.adaptive_max_pool2d(images.flatten(0, 1), grid).view(b, s, grid * grid) > 0
+        if self.pair:
+            occ = occ | torch.cat([torch.zeros_like(occ[:, :1]), occ[:, :-1]], dim=1)
+        return occ & step_mask[:, :, None]

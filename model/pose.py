@@ -4,7 +4,11 @@
   steps get ``phi(step index)``, parts ``phi(their predicted, in training ground-truth, step)``,
   added to the features before the decoder.
 - :class:`DecoderLayer`: part self-attention with RoPE (positions = each part's step) -> cross-
-  attention from parts to all steps' patch tokens (N*K tokens, padding masked) -> MLP.
+  attention from parts to all steps' patch tokens (N*K tokens, padding masked) -> MLP. Optional
+  (``step_attention_bias``): a learned per-head bonus on the cross-attention logits of the
+  tokens of each part's own step, the paper's "each step diagram receives a higher attention
+  score for its corresponding part" made explicit from the first iteration; it stays soft (a
+  wrong predicted step can be overruled by content) and is learned.
 - :class:`PoseModel`: PointNet + step encoder + L decoder layers + pose head predicting a
   translation and a unit quaternion (wxyz) whose bias starts at the identity (1, 0, 0, 0).
 
@@ -54,9 +58,13 @@ def apply_rope(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.T
 class DecoderLayer(nn.Module):
     """Pre-norm transformer decoder layer: RoPE self-attention, cross-attention, MLP."""
 
-    def __init__(self, dim: int, heads: int, mlp_ratio: float = 4.0, dropout: float = 0.0) -> None:
+    def __init__(
+        self, dim: int, heads: int, mlp_ratio: float = 4.0, dropout: float = 0.0, step_bias: float = 0.0
+    ) -> None:
         super().__init__()
         self.heads = heads
+        # Learned per-head bonus on the cross-attention logits of tokens from the part's own step.
+        self.step_bias = nn.Parameter(torch.full((heads,), float(step_bias))) if step_bias else None
         self.dropout = dropout
         self.norm1 = nn.LayerNorm(dim)
         self.qkv = nn.Linear(dim, 3 * dim)
@@ -66,6 +74,15 @@ class DecoderLayer(nn.Module):
         self.kv = nn.Linear(dim, 2 * dim)
         self.proj2 = nn.Linear(dim, dim)
         self.norm3 = nn.LayerNorm(dim)
+        with torch.no_grad():
+            # Cross-attention queries and keys start near the identity: the step encoding a part
+            # carries then meets the same encoding on its step's tokens, so each part attends to
+            # its own step diagram from the first iteration instead of having to discover it.
+            eye = torch.eye(dim)
+            self.q.weight.copy_(eye + 0.02 * torch.randn(dim, dim))
+            self.kv.weight[:dim].copy_(eye + 0.02 * torch.randn(dim, dim))
+            self.q.bias.zero_()
+            self.kv.bias[:dim].zero_()
         hidden = int(dim * mlp_ratio)
         self.mlp = nn.Sequential(
             nn.Linear(dim, hidden), nn.GELU(), nn.Dropout(dropout), nn.Linear(hidden, dim)
@@ -86,8 +103,12 @@ class DecoderLayer(nn.Module):
         memory: torch.Tensor,
         memory_mask: torch.Tensor,
         rope: tuple[torch.Tensor, torch.Tensor] | None = None,
+        same_step: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """``x (B, N, D)`` parts, ``memory (B, T, D)`` step tokens; masks are True where real."""
+        """``x (B, N, D)`` parts, ``memory (B, T, D)`` step tokens; masks are True where real.
+
+        ``same_step (B, N, T)`` bool marks the tokens of each part's own step (for the step bias).
+        """
         p = self.dropout if self.training else 0.0
         q, k, v = self.qkv(self.norm1(x)).chunk(3, dim=-1)
         q, k, v = self._split(q), self._split(k), self._split(v)
@@ -97,9 +118,11 @@ class DecoderLayer(nn.Module):
         x = x + self.proj1(self._merge(att))
         q = self._split(self.q(self.norm2(x)))
         k, v = self.kv(memory).chunk(2, dim=-1)
-        att = F.scaled_dot_product_attention(
-            q, self._split(k), self._split(v), attn_mask=memory_mask[:, None, None, :], dropout_p=p
-        )
+        mask: torch.Tensor = memory_mask[:, None, None, :]
+        if self.step_bias is not None and same_step is not None:
+            bias = same_step[:, None].to(q.dtype) * self.step_bias.view(1, -1, 1, 1)
+            mask = bias.masked_fill(~mask, float("-inf"))
+        att = F.scaled_dot_product_attention(q, self._split(k), self._split(v), attn_mask=mask, dropout_p=p)
         x = x + self.proj2(self._merge(att))
         return x + self.mlp(self.norm3(x))
 
@@ -133,7 +156,10 @@ class PoseModel(nn.Module):
         self.instance = nn.Embedding(cfg.max_parts, cfg.dim) if cfg.instance_encoding else None
         self.memory_norm = nn.LayerNorm(cfg.dim)
         self.layers = nn.ModuleList(
-            DecoderLayer(cfg.dim, cfg.heads, cfg.mlp_ratio, cfg.dropout) for _ in range(cfg.layers)
+            DecoderLayer(
+                cfg.dim, cfg.heads, cfg.mlp_ratio, cfg.dropout, cfg.step_attention_bias if cfg.use_pe else 0.0
+            )
+            for _ in range(cfg.layers)
         )
         self.norm = nn.LayerNorm(cfg.dim)
         self.head = PoseHead(cfg.dim)
@@ -175,9 +201,32 @@ class PoseModel(nn.Module):
             x = x + self.instance(instance.clamp(0, cfg.max_parts - 1)) * part_mask[..., None]
         memory = self.memory_norm(tokens.reshape(b, s * k, d))
         memory_mask = step_mask[:, :, None].expand(b, s, k).reshape(b, s * k)
+        token_step = torch.arange(s, device=tokens.device).repeat_interleave(k).expand(b, s * k)
+        if cfg.drop_empty_patches:
+            keep = self.step_encoder.occupancy(images, step_mask).view(b, s * k)
+            memory, memory_mask, index = keep_tokens(memory, keep)
+            token_step = torch.gather(token_step, 1, index)
+        same_step = None
+        if cfg.use_pe and cfg.step_attention_bias:
+            same_step = part_steps[:, :, None] == token_step[:, None, :]
         for layer in self.layers:
-            x = layer(x, part_mask, memory, memory_mask, rope)
+            x = layer(x, part_mask, memory, memory_mask, rope, same_step)
         return self.head(self.norm(x))
+
+
+def keep_tokens(memory: torch.Tensor, keep: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Pack the kept tokens of each row to the front.
+
+    ``(B, T, D)``, ``(B, T)`` -> ``(B, T', D)`` tokens, ``(B, T')`` mask and ``(B, T')`` source index.
+    ``T'`` is the largest kept count in the batch; a row that keeps nothing keeps its first token,
+    so attention always has a key.
+    """
+    keep = keep.clone()
+    keep[keep.sum(1) == 0, 0] = True
+    t = int(keep.sum(1).max())
+    order = torch.argsort((~keep).to(torch.int8), dim=1, stable=True)[:, :t]
+    packed = torch.gather(memory, 1, order[..., None].expand(-1, -1, memory.shape[-1]))
+    return packed, torch.gather(keep, 1, order), order
 
 
 def count_parameters(module: nn.Module) -> int:

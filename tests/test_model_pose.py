@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
+import torch.nn.functional as F
 
 from model.data import collate
-from model.pose import PoseHead, PoseModel, apply_rope, rope_tables, sinusoidal_encoding
+from model.pose import PoseHead, PoseModel, apply_rope, keep_tokens, rope_tables, sinusoidal_encoding
 from tests.common import assert_close
 from tests.model_helpers import synthetic_samples, tiny_config
 
@@ -60,9 +62,10 @@ def test_pose_head_starts_near_identity_and_is_unit():
     assert_close(head.out.bias[3:], torch.tensor([1.0, 0.0, 0.0, 0.0]))
 
 
-def test_variable_part_counts_and_padding_do_not_affect_real_parts():
+@pytest.mark.parametrize("drop_empty,bias", [(False, 0.0), (True, 3.0)])
+def test_variable_part_counts_and_padding_do_not_affect_real_parts(drop_empty, bias):
     torch.manual_seed(0)
-    cfg = tiny_config()
+    cfg = tiny_config(drop_empty_patches=drop_empty, step_attention_bias=bias)
     model = PoseModel(cfg.model).eval()
     counts = [2, 7, 20, 13]
     samples = synthetic_samples(counts, cfg)
@@ -106,3 +109,21 @@ def test_step_encodings_change_the_prediction():
     a = _run(model, collate([sample]))
     b = _run(model, collate([dict(sample, part_steps=sample["part_steps"][::-1].copy())]))
     assert float((a - b).abs().max()) > 1e-4
+
+
+def test_dropping_empty_tokens_equals_masking_them():
+    torch.manual_seed(0)
+    memory = torch.randn(3, 10, 8)
+    keep = torch.rand(3, 10) > 0.6
+    keep[2] = False  # a row with nothing kept keeps its first token
+    packed, mask, index = keep_tokens(memory, keep)
+    assert torch.equal(torch.gather(memory, 1, index[..., None].expand(-1, -1, 8)), packed)
+    assert packed.shape[1] == max(int(keep[:2].sum(1).max()), 1)
+    q = torch.randn(3, 1, 4, 8)
+    full_mask = keep.clone()
+    full_mask[2, 0] = True
+    a = F.scaled_dot_product_attention(
+        q, memory[:, None], memory[:, None], attn_mask=full_mask[:, None, None]
+    )
+    b = F.scaled_dot_product_attention(q, packed[:, None], packed[:, None], attn_mask=mask[:, None, None])
+    assert_close(a, b, atol=1e-6)
