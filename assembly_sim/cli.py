@@ -236,6 +236,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", default=None, help="folder for prepared inputs (default DATA/.cache/model)")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--stop-after-epochs", type=int, default=None, metavar="K",
+                   help="train at most K epochs per stage in this call (the run stays resumable)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=_cmd_train)
 
@@ -246,7 +248,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     summary = run_training(args.config, args.data, args.out, resume=args.resume, stage=args.stage,
                            cache=args.cache, device=args.device, overrides=args.overrides,
-                           progress=not args.no_progress, threads=args.threads)
+                           progress=not args.no_progress, threads=args.threads,
+                           stop_after_epochs=args.stop_after_epochs)
     for name in ("order", "pose"):
         row = summary.get(name)
         if row:
