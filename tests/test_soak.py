@@ -10,18 +10,33 @@ run. Slow (marked ``slow``, not in the default run); sizes come from the environ
 
     ASSEMBLY_SIM_SOAK_SCENES=3000 ASSEMBLY_SIM_SOAK_ASSEMBLIES=300 pytest -m slow tests/test_soak.py -s
 
-Memory is the resident set size (``VmRSS`` of ``/proc/self/status``) sampled after every
-iteration. Growth is the peak RSS of the last quarter minus the peak of the first quarter, so the
-start-up allocations (imports, PyBullet's mesh cache filling) are not counted as a leak but any
-steady growth over the run is: a leak of 10 KiB per scene puts about 22 MiB between the two
-peaks of a 3000-iteration run and fails the scene bound.
+Memory is the resident set size (``VmRSS`` of ``/proc/self/status``), sampled about 1000 times
+per run (after every judge call of the evaluation), after ``malloc_trim`` hands freed heap pages
+back, so the allocator's high-water mark after a large transient array does not read as growth.
+Growth is the peak RSS of the last quarter minus the peak of the first quarter: the start-up
+allocations (imports, PyBullet's first client) are not counted as a leak but any steady growth
+is; a leak of 10 KiB per scene puts about 22 MiB between the two peaks of a 3000-iteration run
+and fails the scene bound.
+
+The evaluation caches hulls and part shapes by geometry, by design: up to 4096 meshes
+(:class:`~assembly_sim.physics.collision.HullCache`) and 4096 part shapes with their FCL geometry
+(:mod:`assembly_sim.physics.shape`), about 70 KiB per distinct procedural assembly until they are
+full (around 500 assemblies). The test shrinks both to 64 entries so they are full within the
+first quarter and what is left to grow is a leak.
+
+One leak is known and is PyBullet's (3.2.7): ``createCollisionShapeArray`` never frees the UTF-8
+copy of each of its ``fileNames`` (33 bytes plus the path's length per part of every compound,
+i.e. welded, body built). It is what the scene figures show, about 1 KiB per scene; the bounds
+leave room for it at the default sizes.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import time
+from collections import OrderedDict
 
 import numpy as np
 import pytest
@@ -31,7 +46,7 @@ from assembly_sim.datasets import procedural
 pytestmark = pytest.mark.slow
 
 SCENE_GROWTH_BOUND_MIB = 16.0
-EVAL_GROWTH_BOUND_MIB = 48.0
+EVAL_GROWTH_BOUND_MIB = 16.0
 
 
 def _size(name: str, default: int) -> int:
@@ -41,8 +56,16 @@ def _size(name: str, default: int) -> int:
     return value
 
 
+try:
+    _LIBC = ctypes.CDLL("libc.so.6")
+except OSError:  # not glibc: RSS then includes the allocator's free pages
+    _LIBC = None
+
+
 def rss_mib() -> float:
-    """Resident set size of this process in MiB (``VmRSS`` of ``/proc/self/status``)."""
+    """Resident set size of this process in MiB (``VmRSS`` of ``/proc/self/status``), trimmed heap."""
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)
     with open("/proc/self/status", encoding="ascii") as f:
         for line in f:
             if line.startswith("VmRSS:"):
@@ -85,10 +108,12 @@ def test_scenes_built_and_torn_down_thousands_of_times_keep_memory_flat(tmp_path
 
     first = [one(k) for k in range(2 * len(asms))]  # every assembly in both modes
     samples: list[float] = []
+    every = max(1, n // 1000)  # malloc_trim walks the heap: about 1000 samples whatever n
     t0 = time.perf_counter()
     for k in range(n):
         one(k)
-        samples.append(rss_mib())
+        if k % every == 0 or k == n - 1:
+            samples.append(rss_mib())
     wall = time.perf_counter() - t0
     last = [one(k) for k in range(2 * len(asms))]
     identical = all(np.array_equal(a, b) for a, b in zip(first, last, strict=True))
@@ -97,7 +122,8 @@ def test_scenes_built_and_torn_down_thousands_of_times_keep_memory_flat(tmp_path
         "iterations": n, "wall_s": round(wall, 1), "rss_start_mib": round(samples[0], 1),
         "rss_end_mib": round(samples[-1], 1), "rss_max_mib": round(max(samples), 1),
         "first_quarter_peak_mib": round(lo, 1), "last_quarter_peak_mib": round(hi, 1),
-        "growth_mib": round(growth, 2), "identical_results": identical,
+        "growth_mib": round(growth, 2), "growth_bytes_per_iteration": round(growth * 2**20 / (0.75 * n)),
+        "identical_results": identical,
     })
     assert identical, "the same scene settled differently at the end of the run"
     assert growth < SCENE_GROWTH_BOUND_MIB, f"RSS grew by {growth:.1f} MiB over {n} scenes"
@@ -108,8 +134,12 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     from assembly_sim.datasets.generation import generate_dataset
     from assembly_sim.evaluation import pipeline
     from assembly_sim.evaluation.predictions import open_source
+    from assembly_sim.physics import collision, shape
 
     n = _size("ASSEMBLY_SIM_SOAK_ASSEMBLIES", 300)
+    monkeypatch.setattr(collision, "_MEMORY_SIZE", 64)  # full early (see the module docstring)
+    monkeypatch.setattr(shape, "_MEMO_SIZE", 64)
+    monkeypatch.setattr(shape, "_MEMO", OrderedDict())
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "hulls"))
     monkeypatch.setattr(pipeline, "_HULL_CACHE", None)  # this test's cache, one scene for the run
     monkeypatch.setattr(pipeline, "_SCENE", None)
