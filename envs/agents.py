@@ -29,9 +29,13 @@ AGENTS = ("oracle", "random", "manual-pa")
 class Agent(Protocol):
     """What :func:`run_episode` needs from an agent."""
 
-    def reset(self, env: SequentialAssemblyEnv, obs: dict, info: dict) -> None: ...
+    def reset(self, env: SequentialAssemblyEnv, obs: dict, info: dict) -> None:
+        """Start an episode: ``env`` was just reset and returned ``obs``, ``info``."""
+        ...
 
-    def act(self, obs: dict) -> np.ndarray: ...
+    def act(self, obs: dict) -> np.ndarray:
+        """The action for observation ``obs`` (in the env's action space)."""
+        ...
 
 
 class _PoseAgent:
