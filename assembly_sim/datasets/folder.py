@@ -186,6 +186,17 @@ class Dataset:
         return self.root / self._by_id[assembly_id]["path"]
 
 
+def _load_listed(root: Path, entry: dict, max_parts: int) -> Assembly:
+    """The assembly an index entry points at; it must carry the entry's id (results are keyed by it)."""
+    asm = load_assembly(root / entry["path"], max_parts)
+    if asm.id != entry["id"]:
+        raise UserError(
+            f"holds assembly {asm.id!r} but index.json lists it as {entry['id']!r}",
+            root / entry["path"] / ASSEMBLY_JSON,
+        )
+    return asm
+
+
 def check_entries(entries: list, index: str | Path) -> None:
     """Raise :class:`UserError` unless ``entries`` are index entries a :class:`Dataset` can serve.
 
@@ -225,7 +236,7 @@ def load_dataset(root: str | Path, max_parts: int = MAX_PARTS) -> Dataset:
             raise UserError(f"not an {FORMAT} index", index)
         entries = meta["assemblies"]
         check_entries(entries, index)
-        return Dataset(root, entries, lambda e: load_assembly(root / e["path"], max_parts))
+        return Dataset(root, entries, lambda e: _load_listed(root, e, max_parts))
     from assembly_sim.datasets import layouts
 
     found = layouts.detect(root, max_parts)
