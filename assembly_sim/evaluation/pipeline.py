@@ -473,9 +473,20 @@ def _run_pool(jobs: Iterator[tuple], judge: Judge | None, workers: int) -> Itera
                     if job is None:
                         exhausted = True
                     else:
-                        inflight[pool.submit(_task, *job, judge)] = job
+                        try:
+                            inflight[pool.submit(_task, *job, judge)] = job
+                        except BrokenProcessPool:
+                            # A worker died since the last wait (its own future reports it below);
+                            # this job never ran: it waits with the suspects for a fresh pool.
+                            suspects.append(job)
+                            break
             if not inflight:
-                break
+                if not suspects:
+                    break
+                pool.shutdown(wait=False, cancel_futures=True)  # broken with nothing left to report it
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+                isolating = True
+                continue
             done, _ = wait(inflight, return_when=FIRST_COMPLETED)
             broken = False
             for fut in done:
