@@ -26,6 +26,7 @@ from assembly_sim.cli import main
 from assembly_sim.datasets import folder, generation, procedural
 from assembly_sim.datasets.folder import load_dataset
 from assembly_sim.evaluation import pipeline
+from assembly_sim.evaluation.predictions import open_source
 from assembly_sim.manual import render_cmd
 from tests.common import box_stack, box_table
 
@@ -136,6 +137,20 @@ def write_index(root: Path, entries) -> None:
                                                   "assemblies": entries}))
 
 
+def replicate(root: Path, copies: int) -> int:
+    """Replace the dataset by ``copies`` renamed copies of each of its assemblies; returns the count."""
+    entries = []
+    for e in index_of(root)["assemblies"]:
+        for k in range(copies):
+            name = f"{e['id']}_{k}"
+            shutil.copytree(root / e["path"], root / name)
+            meta = json.loads((root / name / "assembly.json").read_text())
+            (root / name / "assembly.json").write_text(json.dumps({**meta, "id": name}))
+            entries.append({**e, "id": name, "path": name})
+    write_index(root, entries)
+    return len(entries)
+
+
 # ---------------------------------------------------------------------------------- datasets
 
 
@@ -161,6 +176,16 @@ def test_malformed_index_is_one_line_error(data, tmp_path, capsys, damage, needl
         "decompose": ["decompose", data, "--cache", tmp_path / "hulls", "--no-progress"],
     }[command]
     assert_one_line_error(*run(capsys, *argv), str(data / "index.json"), needle)
+
+
+def test_index_id_that_is_not_the_assemblys_own_is_refused(data, tmp_path, capsys):
+    entries = index_of(data)["assemblies"]
+    entries[1]["id"] = "renamed"  # results would be keyed by another id than the index's
+    write_index(data, entries)
+    rc, lines = run(capsys, *_evaluate(data, tmp_path / "ev"))
+    assert rc == 2 and any("assembly.json" in line and "'renamed'" in line for line in lines), lines
+    ids = [json.loads(line)["id"] for line in (tmp_path / "ev" / "results.jsonl").read_text().splitlines()]
+    assert ids == ["box_table", "stack3"]
 
 
 def test_part_mesh_that_is_a_folder_is_one_line_error(data, capsys):
@@ -395,7 +420,36 @@ def test_record_with_an_overflowed_distance_still_gets_a_csv_row():
     assert pipeline.record_row(rec)["max_part_cd"] is None
 
 
+def crash_on_stack2(assembly, poses, settle_seconds):
+    """A judge whose worker dies on ``stack2``, as an abort in native code kills it."""
+    if assembly.id == "stack2":
+        os._exit(1)
+    return dict(P_RECORD)
+
+
+def test_worker_crash_noticed_when_submitting_costs_one_assembly(data, tmp_path, monkeypatch):
+    from assembly_sim import atomic_io
+
+    real = atomic_io.append_jsonl
+
+    def slow_append(path, obj):
+        real(path, obj)
+        if Path(path).name == "results.jsonl" and obj["id"] == "box_table":
+            time.sleep(1.0)  # the worker takes stack2 and dies before the next job is submitted
+
+    monkeypatch.setattr(atomic_io, "append_jsonl", slow_append)
+    summary = pipeline.run_evaluation(
+        load_dataset(data), open_source("gt"), tmp_path / "ev",
+        pipeline.EvalOptions(physics=True, settle_seconds=0.5), judge=crash_on_stack2, workers=1,
+        isolate=True, progress=False, log=lambda m: None,
+    )
+    assert summary["failed"] == {"stack2": pipeline.CRASH_MESSAGE}
+    records = (tmp_path / "ev" / "results.jsonl").read_text().splitlines()
+    assert sorted(json.loads(line)["id"] for line in records) == ["box_table", "stack3"]
+
+
 def test_sigint_during_physics_evaluation_in_worker_processes_then_resume(data, tmp_path):
+    total = replicate(data, 4)  # 12 assemblies, so the run lasts long enough to be interrupted
     out = tmp_path / "ev"
     argv = [sys.executable, "-m", "assembly_sim.cli", "evaluate", str(data), "--predictions", "noisy:0.005",
             "--out", str(out), "--settle-seconds", "0.5", "--no-progress"]
@@ -413,15 +467,18 @@ def test_sigint_during_physics_evaluation_in_worker_processes_then_resume(data, 
         pytest.skip("the evaluation finished before it could be interrupted")
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the evaluation finished before the interrupt arrived")
     lines = messages(err)
     assert proc.returncode == 130, err
-    assert lines[-1].endswith("rerun to resume") and "Traceback" not in err
+    assert lines[-1].endswith("rerun to resume") and "Traceback" not in err, err
     kept = results.read_text().splitlines()
-    assert 1 <= len(kept) < 3
+    assert 1 <= len(kept) < total
     again = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=120)
     assert again.returncode == 0, again.stderr
     assert results.read_text().splitlines()[: len(kept)] == kept
-    assert len(results.read_text().splitlines()) == 3
+    assert sorted(json.loads(line)["id"] for line in results.read_text().splitlines()) == sorted(
+        load_dataset(data).ids)
 
 
 # ---------------------------------------------------------------------------------- report
@@ -523,8 +580,7 @@ def test_predict_checkpoint_cut_in_half_and_existing_output(data, tmp_path, caps
 def test_decompose_ctrl_c_drops_the_queued_assemblies(data, tmp_path, monkeypatch, capsys):
     from assembly_sim.physics import collision
 
-    entries = index_of(data)["assemblies"]
-    write_index(data, entries + [{**e, "id": f"{e['id']}_{k}"} for k in range(6) for e in entries])
+    total = replicate(data, 7)
     started = []
     monkeypatch.setattr(collision.HullCache, "assembly_hulls",
                         lambda self, asm: started.append(asm.id) or time.sleep(0.05) or [[]] * asm.n_parts)
@@ -538,7 +594,7 @@ def test_decompose_ctrl_c_drops_the_queued_assemblies(data, tmp_path, monkeypatc
     monkeypatch.setattr(collision, "as_completed", first_then_interrupt)
     t0 = time.monotonic()
     assert run(capsys, "decompose", data, "--cache", tmp_path / "hulls", "--no-progress")[0] == 130
-    assert time.monotonic() - t0 < 0.5 and len(started) <= 2  # not all 21 assemblies
+    assert time.monotonic() - t0 < 0.5 and len(started) <= 2 < total  # not every assembly
 
 
 def test_decompose_bad_input(data, tmp_path, capsys):
