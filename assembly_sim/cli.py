@@ -19,10 +19,14 @@ from typing import NoReturn
 from assembly_sim.errors import UserError
 
 
-def _output_file(path: str | None, flag: str) -> None:
-    """Refuse an output file path that is a folder before any work is done."""
-    if path is not None and Path(path).is_dir():
+def _output_file(path: str | None, flag: str, overwrite: bool = False) -> None:
+    """Refuse, before any work is done, an output path that is a folder or an existing file."""
+    if path is None:
+        return
+    if Path(path).is_dir():
         raise UserError(f"{flag} must be a file path, not a folder", path)
+    if Path(path).exists() and not overwrite:
+        raise UserError("already exists; pass --overwrite to replace it", path)
 
 
 def _torch_options(device: str | None, threads: int | None) -> None:
@@ -277,9 +281,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
-    _output_file(args.out, "--out")
-    if Path(args.out).exists() and not args.overwrite:
-        raise UserError("already exists; pass --overwrite to replace it", args.out)
+    _output_file(args.out, "--out", args.overwrite)
     _torch_options(args.device, args.threads)
     from model.predict import predict_dataset
 
@@ -313,6 +315,7 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--settle-seconds", type=float, default=0.25, help="settling time per step (default 0.25)")
     p.add_argument("--gif", default=None, help="write the first episode as an animated GIF")
     p.add_argument("--json", default=None, help="also write the summary as JSON")
+    p.add_argument("--overwrite", action="store_true", help="replace existing --gif / --json files")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_rollout)
 
@@ -324,8 +327,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
     if not math.isfinite(args.settle_seconds) or args.settle_seconds < 0:
         raise UserError(f"--settle-seconds must be >= 0, got {args.settle_seconds}")
-    _output_file(args.gif, "--gif")
-    _output_file(args.json, "--json")
+    _output_file(args.gif, "--gif", args.overwrite)
+    _output_file(args.json, "--json", args.overwrite)
     check_source(args.category, args.dataset)
     predictions = None
     if args.agent == "manual-pa":

@@ -661,3 +661,14 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
     result = demo.run_demo(out, predict, count=1, seed=3, progress=False)
     assert result["summary"]["n_evaluated"] == 3 and len(calls) == 4  # only the two left
     assert (out / "evaluation" / "results.jsonl").read_text().startswith(first)
+
+
+def test_rollout_refuses_to_overwrite_outputs(tmp_path, capsys):
+    from assembly_sim.cli import main
+
+    gif = tmp_path / "episode.gif"
+    gif.write_bytes(b"keep me")
+    args = ["rollout", "--agent", "oracle", "--episodes", "1", "--no-physics", "--no-progress"]
+    args += ["--gif", str(gif)]
+    assert main(args) == 2
+    assert "already exists" in capsys.readouterr().err and gif.read_bytes() == b"keep me"
