@@ -130,6 +130,9 @@ class TrainConfig:
         order_source: pose stage only; which step each part gets while training: ``"gt"`` or
             ``"predicted"`` (by the trained order model, as the paper's two-stage training).
         loss_weights: pose stage only; lambda_T, lambda_C, lambda_E, lambda_S.
+        step_matching: pose stage only; inside an equivalence group pair each part first with
+            the ground-truth part drawn at the step it was told (then by distance), so it learns
+            to go where its own step diagram shows it. False: distance-only matching (the paper).
     """
 
     epochs: int = 20
@@ -143,6 +146,7 @@ class TrainConfig:
     gamma: float = 0.9
     val_every: int = 1
     order_source: str = "predicted"
+    step_matching: bool = False
     loss_weights: dict[str, float] = field(
         default_factory=lambda: {"trans": 1.0, "rot_cd": 20.0, "rot_l2": 1.0, "shape_cd": 20.0}
     )

@@ -5,7 +5,9 @@ Conventions follow the project (``DESIGN.md``) and the authors' code (Image-PA's
 - ``CD(A, B) = mean_a min_b |a-b|^2 + mean_b min_a |a-b|^2``.
 - Predicted parts are matched to ground-truth parts inside each equivalence group by Hungarian
   assignment (scipy) on the detached per-pair CD matrix (clamped at 1); the losses and metrics
-  then compare each prediction with its matched ground truth.
+  then compare each prediction with its matched ground truth. Optionally (training with step
+  guidance) a part is first paired with the equivalent part drawn at the step it was told, so
+  it learns to go where its own step shows it rather than to any free equivalent slot.
 - ``L_T``: squared translation error; ``L_C``: CD between the part rotated by the predicted and
   the ground-truth rotation (symmetry-tolerant); ``L_E``: mean squared distance between those
   rotated points (point-wise, a regulariser); ``L_S``: CD of the whole assembled shapes.
@@ -59,12 +61,16 @@ def match_within_groups(
     points: torch.Tensor,
     group_ids: torch.Tensor,
     part_mask: torch.Tensor,
+    steps: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Group-aware Hungarian matching.
 
     Args:
         pred, gt: ``(B, N, 7)`` poses; points ``(B, N, P, 3)`` canonical points;
         group_ids ``(B, N)``; part_mask ``(B, N)``.
+        steps: optional ``(input_steps, gt_steps)``, each ``(B, N)``: a prediction is then paired
+            first with the equivalent ground-truth part added at the step it was told (its
+            position guidance); only the others are matched by distance.
     Returns:
         ``(B, N)`` long: ``match[b, i]`` is the ground-truth part paired with predicted part ``i``
         (identity for singletons and padding).
@@ -87,7 +93,11 @@ def match_within_groups(
             cost = chamfer(
                 posed_pred[:, None].expand(k, k, *pts.shape[1:]), posed_gt[None].expand(k, k, *pts.shape[1:])
             )
-            rows, cols = linear_sum_assignment(cost.clamp_max(MATCH_CLAMP).cpu().numpy())
+            cost = cost.clamp_max(MATCH_CLAMP)
+            if steps is not None:
+                told, drawn = steps[0][bi, m], steps[1][bi, m]
+                cost = cost - 2.0 * MATCH_CLAMP * (told[:, None] == drawn[None, :]).to(cost.dtype)
+            rows, cols = linear_sum_assignment(cost.cpu().numpy())
             match[bi, m[rows]] = m[cols]
     return match
 
@@ -112,6 +122,7 @@ def pose_losses(
     part_mask: torch.Tensor,
     weights: dict[str, float],
     shape_points: int | None = None,
+    steps: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> dict[str, torch.Tensor]:
     """The paper's pose loss ``lambda_T L_T + lambda_C L_C + lambda_E L_E + lambda_S L_S``.
 
@@ -121,10 +132,12 @@ def pose_losses(
         group_ids, part_mask: ``(B, N)``.
         weights: ``{"trans", "rot_cd", "rot_l2", "shape_cd"}``.
         shape_points: points per part in the shape chamfer (the first ones of ``points``).
+        steps: ``(input_steps, gt_steps)`` for step-consistent matching (see
+            :func:`match_within_groups`), or None for purely geometric matching as the paper.
     Returns:
         ``{"loss", "trans", "rot_cd", "rot_l2", "shape_cd"}`` scalars.
     """
-    match = match_within_groups(pred, gt, points, group_ids, part_mask)
+    match = match_within_groups(pred, gt, points, group_ids, part_mask, steps)
     target = gather_parts(gt, match)
     l_t = ((pred[..., :3] - target[..., :3]) ** 2).sum(-1)
     valid = part_mask

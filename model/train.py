@@ -169,6 +169,7 @@ def pose_step(
         batch.part_mask,
         cfg.pose_train.loss_weights,
         d.shape_loss_points,
+        (batch.input_steps, batch.gt_steps) if cfg.pose_train.step_matching and cfg.model.use_pe else None,
     )
 
 

@@ -93,3 +93,19 @@ def test_losses_grow_with_error_and_respect_padding():
     l1 = pose_losses(pad(off, 3.0), pad(gt, 0.0), pad(pts, 1.0), pad(gid, -1), pad(mask, False), WEIGHTS)
     for k in l0:
         assert_close(float(l1[k]), float(l0[k]), rtol=1e-9, msg=k)
+
+
+def test_step_consistent_matching_follows_the_told_steps():
+    asm = box_table()
+    swapped = asm.poses.copy()
+    swapped[[1, 3]] = swapped[[3, 1]]
+    pred, gt, pts, gid, mask = _tensors(asm, swapped)
+    steps = torch.as_tensor(asm.steps)[None]
+    # Told their own ground-truth steps, legs 1 and 3 sit in each other's places: that is wrong now.
+    match = match_within_groups(pred, gt, pts, gid, mask, (steps, steps))
+    assert match[0].tolist() == [0, 1, 2, 3, 4]
+    assert float(pose_losses(pred, gt, pts, gid, mask, WEIGHTS, steps=(steps, steps))["trans"]) > 0.01
+    # Told each other's steps, the same prediction is right.
+    told = steps.clone()
+    told[0, [1, 3]] = told[0, [3, 1]]
+    assert float(pose_losses(pred, gt, pts, gid, mask, WEIGHTS, steps=(told, steps))["loss"]) < 1e-8

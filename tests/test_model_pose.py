@@ -127,3 +127,18 @@ def test_dropping_empty_tokens_equals_masking_them():
     )
     b = F.scaled_dot_product_attention(q, packed[:, None], packed[:, None], attn_mask=mask[:, None, None])
     assert_close(a, b, atol=1e-6)
+
+
+def test_multi_view_manuals_run_through_the_pose_model():
+    from assembly_sim.manual import render_manual
+    from model.data import make_sample
+    from tests.common import box_table
+
+    torch.manual_seed(0)
+    cfg = tiny_config(step_input="pair", drop_empty_patches=True, step_attention_bias=2.0)
+    asm = box_table()
+    manual = render_manual(asm, views="multi", seed=3)
+    assert manual.views[-1] == 0 and len(set(manual.views)) > 1
+    batch = collate([make_sample(asm, manual, cfg)])
+    out = _run(PoseModel(cfg.model).eval(), batch)
+    assert out.shape == (1, 5, 7) and torch.isfinite(out).all()
