@@ -54,6 +54,7 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-parts", type=int, default=20, help="maximum part count")
     p.add_argument("--preview", action="store_true", help="also write a PNG preview per assembly")
     p.add_argument("--obj", action="store_true", help="also write the assembled shape as one OBJ")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_generate)
 
 
@@ -80,7 +81,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         templates = {c: [a.metadata["template"] for a in asms if a.category == c] for c in cats}
     else:
         entries = generation.generate_dataset(
-            args.out, cats, args.count, args.seed, args.max_parts, preview=args.preview, obj=args.obj
+            args.out, cats, args.count, args.seed, args.max_parts, preview=args.preview, obj=args.obj,
+            progress=not args.no_progress,
         )
         templates = None
     if entries:
@@ -117,13 +119,15 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--size", type=int, default=224, help="image size in pixels (square)")
     p.add_argument("--seed", type=int, default=0, help="seeds the view choice of --views multi")
     p.add_argument("--overwrite", action="store_true", help="redo manuals that already exist")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_render)
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from assembly_sim.manual.render_cmd import manual_subfolder, render_dataset
 
-    counts = render_dataset(args.dataset, args.views, args.multi_part, args.size, args.overwrite, args.seed)
+    counts = render_dataset(args.dataset, args.views, args.multi_part, args.size, args.overwrite, args.seed,
+                            progress=not args.no_progress)
     sub = manual_subfolder(args.views, args.multi_part)
     print(f"{sub}: {counts['rendered']} rendered, {counts['skipped']} already present"
           " (--overwrite redoes them)")
@@ -178,6 +182,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-assemblies", type=int, default=12,
                    help="pictures for at most this many assemblies, worst first (default 12)")
     p.add_argument("--no-pictures", action="store_true", help="skip the per-assembly pictures")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_report)
 
 
@@ -185,7 +190,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from assembly_sim.report.html import write_report
 
     path = write_report(args.dir, dataset=args.dataset, max_assemblies=args.max_assemblies,
-                        pictures=not args.no_pictures)
+                        pictures=not args.no_pictures, progress=not args.no_progress)
     print(f"report: {path}")
     return 0
 

@@ -92,5 +92,5 @@ def run_demo(
         ),
     )
     _stage(5, "writing the physical-plausibility report")
-    report = timed("report", lambda: write_report(evaluation, data))
+    report = timed("report", lambda: write_report(evaluation, data, progress=progress))
     return {"summary": summary, "predict": info, "timings": timings, "report": str(report), "out": str(out)}

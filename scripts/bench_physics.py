@@ -6,6 +6,11 @@ query + interpenetration + contact graph), welded settling, free settling, and t
 part). Each figure is the median of ``--repeats`` runs.
 
     python scripts/bench_physics.py --per-category 4 --repeats 3
+
+``--friction`` instead compares PyBullet's exact friction cone with the pyramid approximation the
+scene uses, against the noise floor of the simulation itself (the same poses shifted by 1e-7):
+judge time, welded/free stability rates and how many verdicts each change flips, over ground-truth
+and noisy poses of every assembly with at least 6 parts among the first 20 seeds per category.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from assembly_sim import pose as P  # noqa: E402
+from assembly_sim.physics import scene as scene_module  # noqa: E402
 from assembly_sim.physics.collision import HullCache  # noqa: E402
 from assembly_sim.physics.contact import graph_from_proximity  # noqa: E402
 from assembly_sim.physics.interpenetration import penetration_from_proximity  # noqa: E402
@@ -97,6 +103,44 @@ def _bench_one(a, poses: np.ndarray, kind: str, cache: HullCache, scene: Physics
     return t_fcl, t_w, t_f, t_j, t_fast
 
 
+def _friction_study(cache: HullCache, sigma: float) -> None:
+    """Print how pyramid friction and a 1e-7 pose shift each change the judge's verdicts."""
+    from assembly_sim.datasets.procedural import CATEGORIES, generate
+
+    asms = [a for c in CATEGORIES for s in range(20) if (a := generate(c, s)).n_parts >= 6]
+    rng = np.random.default_rng(0)
+    posed = [(a, p) for a in asms for p in (a.poses, _noisy(a.poses, rng, sigma, 0.0))]
+
+    def run(cone: bool, shift: float) -> tuple[float, list[dict]]:
+        scene_module.CONE_FRICTION = cone
+        scene = PhysicsScene(cache.obj_dir)
+        t = time.perf_counter()
+        recs = []
+        for a, p in posed:
+            p = p.copy()
+            p[:, 0] += shift
+            recs.append(judge_assembly(a, p, cache=cache, scene=scene))
+        scene.close()
+        return 1e3 * (time.perf_counter() - t) / len(posed), recs
+
+    base_ms, base = run(True, 0.0)
+    print(f"{len(posed)} posed assemblies ({len(asms)} assemblies, ground truth and sigma {sigma} noise)")
+    head = f"{'ms/judge':>8s} {'welded':>7s} {'flips':>5s} {'free':>7s} {'flips':>5s} {'|d max_disp|':>12s}"
+    print(f"{'setting':24s} {head}")
+    for label, cone, shift in (("cone (reference)", True, 0.0), ("cone, poses + 1e-7", True, 1e-7),
+                               ("pyramid (default)", False, 0.0)):
+        ms, recs = (base_ms, base) if label.startswith("cone (") else run(cone, shift)
+        cols = []
+        for key in ("welded_stable", "free_stable"):
+            rate = np.mean([r[key] for r in recs])
+            flips = sum(r[key] != b[key] for r, b in zip(recs, base, strict=True))
+            cols.append(f"{rate:7.3f} {flips:5d}")
+        d = np.mean([abs(r["max_displacement"] - b["max_displacement"])
+                     for r, b in zip(recs, base, strict=True)])
+        print(f"{label:24s} {ms:8.1f} {cols[0]} {cols[1]} {d:12.4f}")
+    scene_module.CONE_FRICTION = False
+
+
 def main() -> int:
     """Run the benchmark and print one row per (assembly, poses) and a summary."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -106,12 +150,17 @@ def main() -> int:
     ap.add_argument("--sigma", type=float, default=0.05, help="translation noise of the noisy poses")
     ap.add_argument("--sigma-rot", type=float, default=0.1, help="rotation noise (radians)")
     ap.add_argument("--cache", default=None, help="hull cache folder (default: a temporary one)")
+    ap.add_argument("--friction", action="store_true", help="compare cone and pyramid friction instead")
     args = ap.parse_args()
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {0})
     tmp = tempfile.TemporaryDirectory(prefix="bench-physics-")
     cache = HullCache(args.cache or tmp.name)
+    if args.friction:
+        _friction_study(cache, args.sigma)
+        tmp.cleanup()
+        return 0
     scene = PhysicsScene(cache.obj_dir)
     asms = _assemblies(args.per_category, args.min_parts)
     t = time.perf_counter()

@@ -89,3 +89,14 @@ def test_damaged_index_is_reported(tmp_path, capsys):
     assert main(["generate", "--count", "1", "--out", str(out)]) == 2
     assert "index.json" in capsys.readouterr().err
     json.loads((out / "chair_000000" / "assembly.json").read_text())  # untouched
+
+
+def test_no_progress_hides_the_bars_of_generate_and_render(tmp_path, capsys):
+    out = str(tmp_path / "ds")
+    assert main(["generate", "--category", "table", "--count", "2", "--out", out]) == 0
+    assert main(["render", out, "--size", "64"]) == 0
+    shown = capsys.readouterr().err
+    assert "generate" in shown and "render" in shown
+    assert main(["generate", "--category", "table", "--count", "3", "--out", out, "--no-progress"]) == 0
+    assert main(["render", out, "--size", "64", "--overwrite", "--no-progress"]) == 0
+    assert capsys.readouterr().err == ""

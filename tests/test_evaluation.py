@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 
@@ -134,13 +135,14 @@ def test_noisy_source_is_seeded_per_assembly(ds):
     "spec, match",
     [
         ("noisy:abc", "SIGMA"),
-        ("noisy:-1", ">= 0"),
-        ("noisy:nan", ">= 0"),
+        ("noisy:-1", "in [0, 1.0]"),
+        ("noisy:nan", "in [0, 1.0]"),
+        ("noisy:5", "in [0, 1.0]"),
         ("/nonexistent/p.json", "not found"),
     ],
 )
 def test_bad_source_specs(spec, match):
-    with pytest.raises(UserError, match=match):
+    with pytest.raises(UserError, match=re.escape(match)):
         open_source(spec)
 
 
@@ -452,7 +454,7 @@ def test_judge_extras_go_to_details_and_p_keeps_the_design_keys(ds, tmp_path):
     assert set(details) == set(recs)
     for k, r in recs.items():
         for which in ("prediction", "ground_truth"):
-            assert tuple(r["physics"][which]) == pipeline.P_KEYS
+            assert tuple(r["physics"][which]) == pipeline.RECORD_KEYS
             assert r["physics"][which]["max_rotation_deg"] is None
             assert set(details[k][which]) == {"final_poses_free", "exploded"}
         assert_close(details[k]["ground_truth"]["final_poses_free"], ds.get(k).poses, rtol=0, atol=0)

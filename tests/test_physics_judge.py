@@ -5,7 +5,8 @@ import pytest
 
 from assembly_sim.physics import collision
 from assembly_sim.physics.collision import HullCache
-from assembly_sim.physics.judge import RECORD_KEYS, judge_assembly
+from assembly_sim.physics.judge import judge_assembly
+from assembly_sim.physics.record import RECORD_KEYS
 from assembly_sim.physics.scene import PhysicsScene
 from tests.common import box_stack, box_table
 from tests.physics_scenes import noisy_poses

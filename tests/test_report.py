@@ -170,8 +170,11 @@ def test_report_of_a_folder_without_results_is_a_user_error(tmp_path, capsys):
 
 def test_cli_report(evaluated, capsys):
     assert main(["report", str(evaluated), "--max-assemblies", "2"]) == 0
-    assert "report.html" in capsys.readouterr().out
+    shown = capsys.readouterr()
+    assert "report.html" in shown.out and "report pictures" in shown.err
     assert len(json.loads((evaluated / "report.json").read_text())["pictures"]) == 2
+    assert main(["report", str(evaluated), "--max-assemblies", "1", "--no-progress"]) == 0
+    assert capsys.readouterr().err == ""
 
 
 def test_offending_parts():

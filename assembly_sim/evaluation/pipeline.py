@@ -60,6 +60,7 @@ from assembly_sim.assembly import Assembly
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.predictions import FileSource, Prediction, PredictionSource
 from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, aggregate, assembly_metrics
+from assembly_sim.physics.record import RECORD_KEYS
 
 RUN_VERSION = 1
 RESULTS = "results.jsonl"
@@ -76,21 +77,6 @@ OUTPUTS = (
     "predictions.json",
     "report.html",
     "report.json",
-)
-
-# The physics record P of DESIGN "File contracts", in its order.
-P_KEYS = (
-    "max_penetration_depth",
-    "max_overlap_fraction",
-    "interpenetrating_pairs",
-    "connected",
-    "rooted",
-    "welded_stable",
-    "free_stable",
-    "max_displacement",
-    "mean_displacement",
-    "max_rotation_deg",
-    "displaced_parts",
 )
 
 # Physics figures of a P record that summary.json averages (booleans average to rates).
@@ -183,10 +169,10 @@ def evaluate_assembly(
             "prediction": _jsonable(judge(assembly, prediction.poses, options.settle_seconds)),
             "ground_truth": _jsonable(judge(assembly, assembly.poses, options.settle_seconds)),
         }
-        physics = {w: {k: p.get(k) for k in P_KEYS} for w, p in full.items()}
+        physics = {w: {k: p.get(k) for k in RECORD_KEYS} for w, p in full.items()}
         details = {
             "id": assembly.id,
-            **{w: {k: v for k, v in p.items() if k not in P_KEYS} for w, p in full.items()},
+            **{w: {k: v for k, v in p.items() if k not in RECORD_KEYS} for w, p in full.items()},
         }
     record = {
         "id": assembly.id,

@@ -108,12 +108,19 @@ class GroundTruthSource(PredictionSource):
         return Prediction(assembly.poses.copy(), list(assembly.order))
 
 
+# Beyond the shape's diagonal (1 after normalisation) the noise scatters parts off the shape.
+MAX_NOISE_SIGMA = 1.0
+
+
 class NoisySource(PredictionSource):
     """Ground truth with seeded Gaussian pose noise (see the module docstring)."""
 
     def __init__(self, sigma: float, seed: int = 0) -> None:
-        if not math.isfinite(sigma) or sigma < 0:
-            raise UserError(f"noise sigma must be a finite number >= 0, got {sigma}")
+        if not math.isfinite(sigma) or not 0 <= sigma <= MAX_NOISE_SIGMA:
+            raise UserError(
+                f"noise sigma must be a number in [0, {MAX_NOISE_SIGMA}] (the shape's diagonal is 1), "
+                f"got {sigma}"
+            )
         self.sigma = float(sigma)
         self.seed = int(seed)
         self.spec = f"noisy:{self.sigma!r}"

@@ -10,6 +10,7 @@
 - :mod:`~assembly_sim.physics.scene`: the PyBullet world of compound bodies.
 - :mod:`~assembly_sim.physics.stability`: welded and free gravity settling.
 - :mod:`~assembly_sim.physics.judge`: one call producing the physics record P.
+- :mod:`~assembly_sim.physics.record`: the keys of P (no PyBullet import).
 
 Nothing is imported here, so ``import assembly_sim.physics`` stays light.
 """

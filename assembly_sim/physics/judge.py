@@ -24,20 +24,6 @@ from assembly_sim.physics.stability import lower_to_ground, settle
 if TYPE_CHECKING:
     from assembly_sim.assembly import Assembly
 
-RECORD_KEYS = (
-    "max_penetration_depth",
-    "max_overlap_fraction",
-    "interpenetrating_pairs",
-    "connected",
-    "rooted",
-    "welded_stable",
-    "free_stable",
-    "max_displacement",
-    "mean_displacement",
-    "max_rotation_deg",
-    "displaced_parts",
-)
-
 
 def judge_poses(
     hulls_per_part: list[list[Hull]],
@@ -116,8 +102,9 @@ def judge_assembly(
 ) -> dict[str, Any]:
     """The physics record P of ``assembly`` posed by ``poses`` ``(N, 7)`` (default: ground truth).
 
-    Returns a dict of plain JSON types with the DESIGN.md keys (:data:`RECORD_KEYS`):
-    ``max_penetration_depth``, ``max_overlap_fraction``, ``interpenetrating_pairs`` ([[i, j], ...]),
+    Returns a dict of plain JSON types with the DESIGN.md keys
+    (:data:`~assembly_sim.physics.record.RECORD_KEYS`): ``max_penetration_depth``,
+    ``max_overlap_fraction``, ``interpenetrating_pairs`` ([[i, j], ...]),
     ``connected``, ``rooted``, ``welded_stable``, ``free_stable``, and from free settling
     ``max_displacement``, ``mean_displacement``, ``max_rotation_deg``, ``displaced_parts``; plus
     extra keys: ``exploded`` (either run blew up), ``welded_*`` figures, ``contact_edges``,

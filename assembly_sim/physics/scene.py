@@ -48,6 +48,9 @@ TIME_STEP = 1.0 / 240.0
 FRICTION = 0.6
 COLLISION_MARGIN = 1e-4
 SOLVER_ITERATIONS = 50
+# Pyramid friction costs 30% less per step than the exact cone and moves the verdicts less than a
+# 1e-7 shift of the poses does (free settling is chaotic): scripts/bench_physics.py --friction.
+CONE_FRICTION = False
 
 
 def default_obj_dir() -> Path:
@@ -171,7 +174,10 @@ class PhysicsScene:
         pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
         pb.setTimeStep(TIME_STEP, physicsClientId=c)
         pb.setPhysicsEngineParameter(
-            deterministicOverlappingPairs=1, numSolverIterations=SOLVER_ITERATIONS, physicsClientId=c
+            deterministicOverlappingPairs=1,
+            numSolverIterations=SOLVER_ITERATIONS,
+            enableConeFriction=int(CONE_FRICTION),
+            physicsClientId=c,
         )
         plane = pb.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1], physicsClientId=c)
         ground = pb.createMultiBody(0.0, plane, physicsClientId=c)

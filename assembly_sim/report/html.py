@@ -179,7 +179,11 @@ def _prediction_poses(out: Path, run: dict, assembly: Any) -> np.ndarray | None:
 
 
 def build_report(
-    out_dir: str | Path, dataset: str | Path | None = None, max_assemblies: int = 12, pictures: bool = True
+    out_dir: str | Path,
+    dataset: str | Path | None = None,
+    max_assemblies: int = 12,
+    pictures: bool = True,
+    progress: bool = True,
 ) -> tuple[str, dict[str, Any]]:
     """Build the report of an evaluation folder. Returns ``(html_text, report_json)``."""
     out = Path(out_dir)
@@ -230,7 +234,7 @@ def build_report(
             )
         else:
             chosen = [r for r in ranked if r["id"] in ds][:max_assemblies]
-            for rec in tqdm(chosen, desc="report pictures", unit="asm", leave=False):
+            for rec in tqdm(chosen, desc="report pictures", unit="asm", leave=False, disable=not progress):
                 card, info = _card(out, run, ds, rec, details.get(rec["id"]))
                 cards.append(card)
                 pictured.append(info)
@@ -333,10 +337,14 @@ def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[s
 
 
 def write_report(
-    out_dir: str | Path, dataset: str | Path | None = None, max_assemblies: int = 12, pictures: bool = True
+    out_dir: str | Path,
+    dataset: str | Path | None = None,
+    max_assemblies: int = 12,
+    pictures: bool = True,
+    progress: bool = True,
 ) -> Path:
     """Write ``report.html`` and ``report.json`` into the evaluation folder; returns the HTML path."""
-    text, data = build_report(out_dir, dataset, max_assemblies, pictures)
+    text, data = build_report(out_dir, dataset, max_assemblies, pictures, progress)
     out = Path(out_dir)
     atomic_io.write_json(out / "report.json", data)
     return atomic_io.write_text(out / "report.html", text)
