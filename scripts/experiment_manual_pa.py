@@ -7,7 +7,7 @@
    ``render`` their single-view manuals;
 2. ``assembly-sim train`` four models, ``--jobs`` at a time: Manual-PA (``cpu``), without order
    (``cpu_no_order``), final image only (``cpu_final_image``), and Manual-PA on chairs only (the
-   paper's cross-category experiment);
+   paper's cross-category experiment; three times the epochs, so as many optimiser steps);
 3. ``assembly-sim predict`` five variants on the test set: Manual-PA with predicted order, with the
    ground-truth order (upper bound), without order, final image only, chairs-only Manual-PA;
 4. ``assembly-sim evaluate`` each with physics (``--workers`` = ``--jobs``), so every row carries
@@ -29,11 +29,13 @@ import time
 from pathlib import Path
 
 TEST_SEED = 1_000_000
-MODELS = {  # run name: (config, training set)
-    "manual_pa": ("cpu", "train"),
-    "no_order": ("cpu_no_order", "train"),
-    "final_image": ("cpu_final_image", "train"),
-    "chairs_only": ("cpu", "train_chair"),
+MODELS = {  # run name: (config, training set, its own overrides)
+    "manual_pa": ("cpu", "train", []),
+    "no_order": ("cpu_no_order", "train", []),
+    "final_image": ("cpu_final_image", "train", []),
+    # A third of the data for three times the epochs: as many optimiser steps as manual_pa, so the
+    # cross-category rows measure the category shift, not a smaller training budget.
+    "chairs_only": ("cpu", "train_chair", ["order_train.epochs=60", "pose_train.epochs=42"]),
 }
 VARIANTS = [  # (label, run, --order)
     ("Manual-PA", "manual_pa", "predicted"),
@@ -139,11 +141,12 @@ def main() -> None:
 
     sets = [x for o in args.overrides for x in ("--set", o)]
     jobs = {}
-    for name, (config, train_set) in MODELS.items():
+    for name, (config, train_set, own) in MODELS.items():
         run = work / "runs" / name
         extra = ["--resume"] if (run / "config.json").exists() else []
+        own_sets = [x for o in own for x in ("--set", o)]
         jobs[name] = ("train", "--config", config, "--data", data[train_set], "--out", run,
-                      "--threads", args.threads, "--no-progress", *sets, *extra)
+                      "--threads", args.threads, "--no-progress", *own_sets, *sets, *extra)
     timings.update({f"train {k}": v for k, v in cli_parallel(jobs, args.jobs, work / "logs").items()})
 
     rows = []
