@@ -18,7 +18,9 @@ Body set-up (DESIGN "Physics validation"):
   each body's frame is placed at its centre of mass with its axes along the principal axes of
   inertia, so the inertial frame is the body frame and ``localInertiaDiagonal`` is exact;
 - friction 0.6: Bullet multiplies the two bodies' coefficients, so every body and the ground get
-  sqrt(0.6) and every contact, part-part or part-ground, has 0.6;
+  sqrt(0.6) and every contact, part-part or part-ground, has 0.6; PyBullet's pyramid
+  approximation of the friction cone (``CONE_FRICTION``), which costs 23% less per judge and
+  flips fewer verdicts than a 1e-7 shift of the poses (``scripts/bench_physics.py --friction``);
 - collision margin 1e-4 per hull (Bullet's default of about 1 mm inflates convex hulls, so stacks
   stand visibly too tall; measured: a 0.2 m cube rests 0.09 mm high instead of 0.99 mm);
 - friction anchors on: without them resting parts creep under solver jitter (measured: a leg of a
@@ -48,9 +50,7 @@ TIME_STEP = 1.0 / 240.0
 FRICTION = 0.6
 COLLISION_MARGIN = 1e-4
 SOLVER_ITERATIONS = 50
-# Pyramid friction costs 30% less per step than the exact cone and moves the verdicts less than a
-# 1e-7 shift of the poses does (free settling is chaotic): scripts/bench_physics.py --friction.
-CONE_FRICTION = False
+CONE_FRICTION = False  # see the module docstring
 
 
 def default_obj_dir() -> Path:
