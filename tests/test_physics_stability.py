@@ -1,8 +1,10 @@
 import pickle
 
 import numpy as np
+import pybullet as pb
 import pytest
 
+from assembly_sim.physics import scene as scene_module
 from assembly_sim.physics.collision import HullCache
 from assembly_sim.physics.scene import PhysicsScene, group_inertia
 from assembly_sim.physics.shape import part_shapes
@@ -134,3 +136,27 @@ def test_lower_to_ground():
     poses = np.stack([pose((0, 0, 0.5)), pose((1, 0, 0.3), (0, 0, 0.7))])
     low = lower_to_ground(shapes, poses)
     assert low[1, 2] == pytest.approx(0.1) and low[0, 2] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("per_link", [16, 8])
+def test_welded_body_of_more_than_16_parts_keeps_every_part(scene, monkeypatch, per_link):
+    # A top of 16 tiles on 4 legs, legs listed last: PyBullet's shape arrays keep only 16 entries,
+    # so without the fixed-joint pieces the legs would have no collision and the top would drop.
+    monkeypatch.setattr(scene_module, "MAX_SHAPES_PER_LINK", per_link)  # 8: three pieces
+    tile, leg = box_hulls(0.05, 0.4, 0.02), box_hulls(0.04, 0.04, 0.3)
+    hulls = [tile] * 16 + [leg] * 4
+    poses = [pose((-0.375 + 0.05 * k, 0.0, 0.31)) for k in range(16)]
+    poses += [pose((x, y, 0.15)) for x in (-0.38, 0.38) for y in (-0.18, 0.18)]
+    poses = np.stack(poses)
+    shapes = part_shapes(hulls)
+    (body,) = scene.build(shapes, poses, [list(range(20))])
+    np.testing.assert_allclose(scene.part_poses(), poses, atol=1e-9)
+    c = scene.client
+    masses = [pb.getDynamicsInfo(body.uid, link, physicsClientId=c)[0]
+              for link in range(-1, pb.getNumJoints(body.uid, physicsClientId=c))]
+    chunks = [range(i, min(i + per_link, 20)) for i in range(0, 20, per_link)]
+    assert masses == pytest.approx([sum(shapes[k].mass for k in chunk) for chunk in chunks])
+    assert body.mass == pytest.approx(sum(masses))
+    res = settle(hulls, poses, mode="welded", weld_pairs=[(k, k + 1) for k in range(19)], scene=scene)
+    assert res.groups == [list(range(20))]
+    assert res.stable and res.displacement.max() < 1e-3, (res.displacement.max(), res.rotation_deg.max())

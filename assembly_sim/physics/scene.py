@@ -4,7 +4,10 @@
 can be pickled into a worker process) and builds a world: the ground plane z = 0 and one rigid
 body per group of parts. A group of several parts (a welded component) is one compound body whose
 children are the parts' hull OBJs at their relative poses: exact, unlike fixed constraints, which
-drift. Rebuilding (``resetSimulation`` + bodies from files PyBullet has cached) is deterministic
+drift. PyBullet keeps only the first 16 entries of a collision shape array, so a body of more
+than 16 parts carries them 16 at a time on its base and on links on fixed joints (no degree of
+freedom), each piece with the exact mass and inertia of its parts. Rebuilding
+(``resetSimulation`` + bodies from files PyBullet has cached) is deterministic
 and costs about a millisecond per body, where ``restoreState`` mid-contact is not deterministic.
 
 Body set-up (DESIGN "Physics validation"):
@@ -50,6 +53,8 @@ TIME_STEP = 1.0 / 240.0
 FRICTION = 0.6
 COLLISION_MARGIN = 1e-4
 SOLVER_ITERATIONS = 50
+# PyBullet's createCollisionShapeArray keeps only its first 16 entries (MAX_COMPOUND_COLLISION_SHAPES).
+MAX_SHAPES_PER_LINK = 16
 CONE_FRICTION = False  # see the module docstring
 
 
@@ -196,36 +201,91 @@ class PhysicsScene:
         poses = np.asarray(poses, dtype=np.float64)
         self.reset()
         self.n_parts = len(shapes)
-        c = self.client
         frames = body_frames(shapes, poses, groups)
         for parts, (frame, rel, mass, moments) in zip(groups, frames, strict=True):
-            files = [str(shapes[k].obj_path(self.obj_dir)) for k in parts]
-            positions = rel[:, :3].tolist()
-            orientations = P.wxyz_to_xyzw(rel[:, 3:]).tolist()
-            if len(parts) == 1:
-                shape = pb.createCollisionShape(
-                    pb.GEOM_MESH, fileName=files[0], collisionFramePosition=positions[0],
-                    collisionFrameOrientation=orientations[0], physicsClientId=c,
-                )
+            if len(parts) <= MAX_SHAPES_PER_LINK:
+                uid = self._create_body(shapes, parts, frame, rel, mass, moments)
             else:
-                shape = pb.createCollisionShapeArray(
-                    [pb.GEOM_MESH] * len(parts), fileNames=files, collisionFramePositions=positions,
-                    collisionFrameOrientations=orientations, physicsClientId=c,
-                )
-            if shape < 0:
-                raise RuntimeError(f"PyBullet could not load the collision shape of parts {parts}")
-            uid = pb.createMultiBody(
-                mass, shape, basePosition=frame[:3].tolist(),
-                baseOrientation=P.wxyz_to_xyzw(frame[3:]).tolist(), useMaximalCoordinates=False,
-                physicsClientId=c,
-            )
-            pb.changeDynamics(
-                uid, -1, mass=mass, localInertiaDiagonal=moments.tolist(),
-                lateralFriction=math.sqrt(FRICTION), restitution=0.0, collisionMargin=COLLISION_MARGIN,
-                frictionAnchor=1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c,
-            )
+                uid, frame = self._create_chunked_body(shapes, poses, parts)
+                rel = P.compose(P.inverse(frame)[None], poses[parts])
             self.bodies.append(Body(uid, list(parts), rel, mass))
         return self.bodies
+
+    def _collision_shape(self, shapes: list[PartShape], parts: list[int], rel: np.ndarray) -> int:
+        """One collision shape of at most 16 parts, posed by ``rel`` ``(n, 7)`` in its frame."""
+        c = self.client
+        files = [str(shapes[k].obj_path(self.obj_dir)) for k in parts]
+        positions = rel[:, :3].tolist()
+        orientations = P.wxyz_to_xyzw(rel[:, 3:]).tolist()
+        if len(parts) == 1:
+            shape = pb.createCollisionShape(
+                pb.GEOM_MESH, fileName=files[0], collisionFramePosition=positions[0],
+                collisionFrameOrientation=orientations[0], physicsClientId=c,
+            )
+        else:
+            shape = pb.createCollisionShapeArray(
+                [pb.GEOM_MESH] * len(parts), fileNames=files, collisionFramePositions=positions,
+                collisionFrameOrientations=orientations, physicsClientId=c,
+            )
+        if shape < 0:
+            raise RuntimeError(f"PyBullet could not load the collision shape of parts {parts}")
+        return shape
+
+    def _set_dynamics(self, uid: int, link: int, mass: float, moments: np.ndarray) -> None:
+        pb.changeDynamics(
+            uid, link, mass=mass, localInertiaDiagonal=moments.tolist(),
+            lateralFriction=math.sqrt(FRICTION), restitution=0.0, collisionMargin=COLLISION_MARGIN,
+            frictionAnchor=1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+            physicsClientId=self.client,
+        )
+
+    def _create_body(
+        self, shapes: list[PartShape], parts: list[int], frame: np.ndarray, rel: np.ndarray, mass: float,
+        moments: np.ndarray,
+    ) -> int:
+        """A floating-base multibody carrying ``parts`` (at most 16), its frame the inertial frame."""
+        shape = self._collision_shape(shapes, parts, rel)
+        uid = pb.createMultiBody(
+            mass, shape, basePosition=frame[:3].tolist(), baseOrientation=P.wxyz_to_xyzw(frame[3:]).tolist(),
+            useMaximalCoordinates=False, physicsClientId=self.client,
+        )
+        self._set_dynamics(uid, -1, mass, moments)
+        return uid
+
+    def _create_chunked_body(
+        self, shapes: list[PartShape], poses: np.ndarray, parts: list[int]
+    ) -> tuple[int, np.ndarray]:
+        """A rigid body of more than 16 parts: PyBullet keeps only the first 16 entries of a
+        collision shape array, so the parts go 16 at a time onto the base and onto links on fixed
+        joints (no degree of freedom: the whole stays exactly rigid). Each piece carries the exact
+        mass and inertia of its own parts, so the whole has those of all of them. Returns the body
+        id and the base frame ``(7,)`` (the first piece's inertial frame)."""
+        chunks = [parts[i : i + MAX_SHAPES_PER_LINK] for i in range(0, len(parts), MAX_SHAPES_PER_LINK)]
+        pieces = []
+        for chunk in chunks:
+            mass, com, axes, moments = group_inertia(shapes, poses, chunk)
+            frame = np.concatenate([com, P.matrix_to_quat(axes)])
+            shape = self._collision_shape(shapes, chunk, P.compose(P.inverse(frame)[None], poses[chunk]))
+            pieces.append((frame, shape, mass, moments))
+        base, links = pieces[0], pieces[1:]
+        in_base = P.compose(P.inverse(base[0])[None], np.stack([f for f, _, _, _ in links]))
+        n = len(links)
+        uid = pb.createMultiBody(
+            base[2], base[1], basePosition=base[0][:3].tolist(),
+            baseOrientation=P.wxyz_to_xyzw(base[0][3:]).tolist(),
+            linkMasses=[m for _, _, m, _ in links], linkCollisionShapeIndices=[sh for _, sh, _, _ in links],
+            linkVisualShapeIndices=[-1] * n, linkPositions=in_base[:, :3].tolist(),
+            linkOrientations=P.wxyz_to_xyzw(in_base[:, 3:]).tolist(),
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+            linkParentIndices=[0] * n, linkJointTypes=[pb.JOINT_FIXED] * n,
+            linkJointAxis=[[0.0, 0.0, 1.0]] * n, useMaximalCoordinates=False, physicsClientId=self.client,
+        )
+        # The base last: setting a link's mass and inertia in one call also overwrites the base's
+        # mass (PyBullet 3.2.7, measured).
+        for link, (_, _, mass, moments) in reversed(list(enumerate(pieces))):
+            self._set_dynamics(uid, link - 1, mass, moments)
+        return uid, base[0]
 
     def step(self, count: int = 1) -> None:
         """Advance the simulation by ``count`` time steps."""
