@@ -79,18 +79,9 @@ OUTPUTS = (
     "report.json",
 )
 
-# Physics figures of a P record that summary.json averages (booleans average to rates).
-P_MEAN_KEYS = (
-    "max_penetration_depth",
-    "max_overlap_fraction",
-    "connected",
-    "rooted",
-    "welded_stable",
-    "free_stable",
-    "max_displacement",
-    "mean_displacement",
-    "max_rotation_deg",
-)
+# Physics figures of a P record that summary.json averages (booleans average to rates): all but
+# the lists of part indices.
+P_MEAN_KEYS = tuple(k for k in RECORD_KEYS if k not in ("interpenetrating_pairs", "displaced_parts"))
 
 Judge = Callable[[Assembly, np.ndarray, float], dict]
 
