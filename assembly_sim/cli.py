@@ -146,6 +146,9 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
     p.add_argument("--settle-seconds", type=float, default=2.0, help="simulated settling time (default 2.0)")
+    p.add_argument("--fast-physics", action="store_true",
+                   help="stop each settling run at its first displaced part: the same verdicts, about 8x "
+                        "faster, but displacement figures become lower bounds")
     p.add_argument("--seed", type=int, default=0, help="seeds the noise of --predictions noisy:SIGMA")
     p.add_argument("--mode", choices=["manual_pa", "image_pa"], default="manual_pa",
                    help="metric convention (image_pa: Image-PA's unsquared, averaged part distance)")
@@ -162,7 +165,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     dataset = load_dataset(args.dataset)
     source = open_source(args.predictions, seed=args.seed)
-    options = pipeline.EvalOptions(args.physics, args.settle_seconds, args.mode, args.threshold)
+    options = pipeline.EvalOptions(
+        args.physics, args.settle_seconds, args.mode, args.threshold, fast_physics=args.fast_physics
+    )
     summary = pipeline.run_evaluation(
         dataset, source, args.out, options, workers=args.workers, ray_address=args.ray,
         overwrite=args.overwrite, progress=not args.no_progress,

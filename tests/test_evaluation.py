@@ -252,6 +252,17 @@ def test_cli_bad_options(dataset_root, tmp_path, capsys):
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
+def test_cli_fast_physics_is_recorded_in_run_json(dataset_root, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)
+    out = tmp_path / "o"
+    args = ["evaluate", str(dataset_root), "--predictions", "gt", "--out", str(out), "--no-progress"]
+    assert main([*args, "--fast-physics"]) == 0
+    assert json.loads((out / "run.json").read_text())["options"]["fast_physics"] is True
+    assert main(args) == 2  # another run into the same folder: refused
+    assert "--overwrite" in capsys.readouterr().err
+
+
 def test_missing_predictions_are_skipped_and_counted(ds, tmp_path):
     entries = gt_entries(ds)
     del entries["stack3"]
@@ -474,6 +485,26 @@ def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
     assert gt["interpenetrating_pairs"] == [] and gt["welded_stable"] and gt["free_stable"]
     assert pred["interpenetrating_pairs"] == [[0, 1]] and pred["max_penetration_depth"] > 0.03
     assert len(details["prediction"]["final_poses_free"]) == 2
+
+
+def test_fast_physics_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, monkeypatch):
+    monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)
+    asm = ds.get("stack2")
+    overhang = asm.poses.copy()
+    overhang[1, 0] += 0.75 * np.ptp(asm.parts[1].vertices[:, 0])  # the top cube's centre off the edge
+    runs = {}
+    for fast in (False, True):
+        rec, details = pipeline.evaluate_assembly(
+            asm, Prediction(overhang, None), pipeline.EvalOptions(fast_physics=fast)
+        )
+        runs[fast] = (rec["physics"]["prediction"], details["prediction"])
+    (full, full_extra), (fast, fast_extra) = runs[False], runs[True]
+    for key in ("interpenetrating_pairs", "connected", "rooted", "welded_stable", "free_stable"):
+        assert fast[key] == full[key], key
+    assert not full["free_stable"] and not full_extra["free_truncated"]
+    assert fast_extra["free_truncated"] and fast_extra["settle_steps_free"] < full_extra["settle_steps_free"]
+    assert 0.02 < fast["max_displacement"] <= full["max_displacement"]
 
 
 def crashing_judge(assembly, poses, settle_seconds):

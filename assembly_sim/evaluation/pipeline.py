@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -94,6 +95,7 @@ class EvalOptions:
     settle_seconds: float = 2.0
     mode: str = "manual_pa"
     threshold: float = PA_THRESHOLD
+    fast_physics: bool = False  # settling stops at the first displaced part (figures: lower bounds)
 
 
 # ---------------------------------------------------------------- one assembly
@@ -102,8 +104,9 @@ _HULL_CACHE: Any = None
 _SCENE: Any = None
 
 
-def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float) -> dict:
-    """The physics record of ``poses`` via :func:`assembly_sim.physics.judge.judge_assembly`.
+def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float, fast: bool = False) -> dict:
+    """The physics record of ``poses`` via :func:`assembly_sim.physics.judge.judge_assembly`
+    (``fast``: its ``fast`` mode).
 
     One hull cache and one PyBullet scene per process, created on first use, so a worker
     decomposes each part once and connects to PyBullet once.
@@ -116,7 +119,9 @@ def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float) 
     if _HULL_CACHE is None:
         _HULL_CACHE = HullCache()
         _SCENE = PhysicsScene(_HULL_CACHE.obj_dir)
-    return judge_assembly(assembly, poses, cache=_HULL_CACHE, settle_seconds=settle_seconds, scene=_SCENE)
+    return judge_assembly(
+        assembly, poses, cache=_HULL_CACHE, settle_seconds=settle_seconds, scene=_SCENE, fast=fast
+    )
 
 
 def _jsonable(obj: Any) -> Any:
@@ -155,7 +160,8 @@ def evaluate_assembly(
     )
     physics = details = None
     if options.physics:
-        judge = judge or physics_judge
+        if judge is None:
+            judge = functools.partial(physics_judge, fast=True) if options.fast_physics else physics_judge
         full = {
             "prediction": _jsonable(judge(assembly, prediction.poses, options.settle_seconds)),
             "ground_truth": _jsonable(judge(assembly, assembly.poses, options.settle_seconds)),
