@@ -7,10 +7,11 @@ part). Each figure is the median of ``--repeats`` runs.
 
     python scripts/bench_physics.py --per-category 4 --repeats 3
 
-``--friction`` instead compares PyBullet's exact friction cone with the pyramid approximation the
-scene uses, against the noise floor of the simulation itself (the same poses shifted by 1e-7):
-judge time, welded/free stability rates and how many verdicts each change flips, over ground-truth
-and noisy poses of every assembly with at least 6 parts among the first 20 seeds per category.
+``--solver`` instead compares solver settings with the scene's (pyramid friction, 50 iterations)
+against the noise floor of the simulation itself (the same poses shifted by 1e-7): the exact
+friction cone, 30 iterations, a solver residual threshold of 1e-4. Per setting: judge time,
+welded/free stability rates and how many verdicts it flips, over ground-truth and noisy poses of
+every assembly with at least 6 parts among the first 20 seeds per category.
 """
 
 from __future__ import annotations
@@ -103,33 +104,50 @@ def _bench_one(a, poses: np.ndarray, kind: str, cache: HullCache, scene: Physics
     return t_fcl, t_w, t_f, t_j, t_fast
 
 
-def _friction_study(cache: HullCache, sigma: float) -> None:
-    """Print how pyramid friction and a 1e-7 pose shift each change the judge's verdicts."""
+SOLVER_VARIANTS = (  # (label, PyBullet engine parameters over the scene's, pose shift)
+    ("poses + 1e-7 (noise floor)", {}, 1e-7),
+    ("exact friction cone", {"enableConeFriction": 1}, 0.0),
+    ("30 solver iterations", {"numSolverIterations": 30}, 0.0),
+    ("solver residual 1e-4", {"solverResidualThreshold": 1e-4}, 0.0),
+)
+
+
+def _solver_study(cache: HullCache, sigma: float) -> None:
+    """Print how each solver variant, and a 1e-7 shift of the poses, changes the judge's verdicts
+    against the scene's own settings."""
+    import pybullet as pb
+
     from assembly_sim.datasets.procedural import CATEGORIES, generate
 
     asms = [a for c in CATEGORIES for s in range(20) if (a := generate(c, s)).n_parts >= 6]
     rng = np.random.default_rng(0)
     posed = [(a, p) for a in asms for p in (a.poses, _noisy(a.poses, rng, sigma, 0.0))]
+    set_parameters = pb.setPhysicsEngineParameter
 
-    def run(cone: bool, shift: float) -> tuple[float, list[dict]]:
-        scene_module.CONE_FRICTION = cone
-        scene = PhysicsScene(cache.obj_dir)
-        t = time.perf_counter()
-        recs = []
-        for a, p in posed:
-            p = p.copy()
-            p[:, 0] += shift
-            recs.append(judge_assembly(a, p, cache=cache, scene=scene))
-        scene.close()
+    def run(extra: dict, shift: float) -> tuple[float, list[dict]]:
+        def patched(**kw):  # the scene sets its solver in one call; add the variant's parameters
+            return set_parameters(**{**kw, **extra} if "numSolverIterations" in kw else kw)
+
+        scene_module.pb.setPhysicsEngineParameter = patched
+        try:
+            scene = PhysicsScene(cache.obj_dir)
+            t = time.perf_counter()
+            recs = []
+            for a, p in posed:
+                p = p.copy()
+                p[:, 0] += shift
+                recs.append(judge_assembly(a, p, cache=cache, scene=scene))
+            scene.close()
+        finally:
+            scene_module.pb.setPhysicsEngineParameter = set_parameters
         return 1e3 * (time.perf_counter() - t) / len(posed), recs
 
-    base_ms, base = run(True, 0.0)
+    base_ms, base = run({}, 0.0)
     print(f"{len(posed)} posed assemblies ({len(asms)} assemblies, ground truth and sigma {sigma} noise)")
     head = f"{'ms/judge':>8s} {'welded':>7s} {'flips':>5s} {'free':>7s} {'flips':>5s} {'|d max_disp|':>12s}"
-    print(f"{'setting':24s} {head}")
-    for label, cone, shift in (("cone (reference)", True, 0.0), ("cone, poses + 1e-7", True, 1e-7),
-                               ("pyramid (default)", False, 0.0)):
-        ms, recs = (base_ms, base) if label.startswith("cone (") else run(cone, shift)
+    print(f"{'setting':28s} {head}")
+    for label, extra, shift in (("scene default (reference)", {}, 0.0), *SOLVER_VARIANTS):
+        ms, recs = (base_ms, base) if label.startswith("scene default") else run(extra, shift)
         cols = []
         for key in ("welded_stable", "free_stable"):
             rate = np.mean([r[key] for r in recs])
@@ -137,8 +155,7 @@ def _friction_study(cache: HullCache, sigma: float) -> None:
             cols.append(f"{rate:7.3f} {flips:5d}")
         d = np.mean([abs(r["max_displacement"] - b["max_displacement"])
                      for r, b in zip(recs, base, strict=True)])
-        print(f"{label:24s} {ms:8.1f} {cols[0]} {cols[1]} {d:12.4f}")
-    scene_module.CONE_FRICTION = False
+        print(f"{label:28s} {ms:8.1f} {cols[0]} {cols[1]} {d:12.4f}")
 
 
 def main() -> int:
@@ -150,15 +167,15 @@ def main() -> int:
     ap.add_argument("--sigma", type=float, default=0.05, help="translation noise of the noisy poses")
     ap.add_argument("--sigma-rot", type=float, default=0.1, help="rotation noise (radians)")
     ap.add_argument("--cache", default=None, help="hull cache folder (default: a temporary one)")
-    ap.add_argument("--friction", action="store_true", help="compare cone and pyramid friction instead")
+    ap.add_argument("--solver", action="store_true", help="compare solver settings against the noise floor")
     args = ap.parse_args()
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {0})
     tmp = tempfile.TemporaryDirectory(prefix="bench-physics-")
     cache = HullCache(args.cache or tmp.name)
-    if args.friction:
-        _friction_study(cache, args.sigma)
+    if args.solver:
+        _solver_study(cache, args.sigma)
         tmp.cleanup()
         return 0
     scene = PhysicsScene(cache.obj_dir)

@@ -22,8 +22,9 @@ Body set-up (DESIGN "Physics validation"):
   inertia, so the inertial frame is the body frame and ``localInertiaDiagonal`` is exact;
 - friction 0.6: Bullet multiplies the two bodies' coefficients, so every body and the ground get
   sqrt(0.6) and every contact, part-part or part-ground, has 0.6; PyBullet's pyramid
-  approximation of the friction cone (``CONE_FRICTION``), which costs 23% less per judge and
-  flips fewer verdicts than a 1e-7 shift of the poses (``scripts/bench_physics.py --friction``);
+  approximation of the friction cone (``CONE_FRICTION``): 13-23% less time per judge, the same
+  stability rates, 2 of 96 free verdicts flipped, no more than a 1e-7 shift of the poses flips
+  under the exact cone (``scripts/bench_physics.py --solver``);
 - collision margin 1e-4 per hull (Bullet's default of about 1 mm inflates convex hulls, so stacks
   stand visibly too tall; measured: a 0.2 m cube rests 0.09 mm high instead of 0.99 mm);
 - friction anchors on: without them resting parts creep under solver jitter (measured: a leg of a
