@@ -147,8 +147,8 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
     p.add_argument("--settle-seconds", type=float, default=2.0, help="simulated settling time (default 2.0)")
     p.add_argument("--fast-physics", action="store_true",
-                   help="stop each settling run at its first displaced part: the same verdicts, about 8x "
-                        "faster, but displacement figures become lower bounds")
+                   help="stop each settling run at its first displaced part: the same verdicts, the judge "
+                        "6-9x faster, but displacement figures become lower bounds")
     p.add_argument("--seed", type=int, default=0, help="seeds the noise of --predictions noisy:SIGMA")
     p.add_argument("--mode", choices=["manual_pa", "image_pa"], default="manual_pa",
                    help="metric convention (image_pa: Image-PA's unsquared, averaged part distance)")
