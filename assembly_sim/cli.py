@@ -377,8 +377,6 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from assembly_sim import demo
     from assembly_sim.evaluation.pipeline import format_summary
 

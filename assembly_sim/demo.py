@@ -28,18 +28,6 @@ def _stage(k: int, name: str) -> None:
     print(f"[{k}/5] {name}", file=sys.stderr, flush=True)
 
 
-def _recorded_fingerprint(folder: Path) -> str | None:
-    """The fingerprint in an evaluation folder's ``run.json`` (None if there is none)."""
-    import json
-
-    from assembly_sim.evaluation.pipeline import RUN
-
-    try:
-        return str(json.loads((folder / RUN).read_text(encoding="utf-8"))["fingerprint"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
 def run_demo(
     out: str | Path,
     predict: Predictor,
@@ -58,7 +46,7 @@ def run_demo(
     """
     from assembly_sim.datasets.folder import load_dataset
     from assembly_sim.datasets.generation import generate_dataset
-    from assembly_sim.evaluation.pipeline import EvalOptions, run_evaluation, run_fingerprint
+    from assembly_sim.evaluation.pipeline import EvalOptions, read_run, run_evaluation, run_fingerprint
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.manual.render_cmd import render_dataset
     from assembly_sim.report.html import write_report
@@ -84,7 +72,7 @@ def run_demo(
     options = EvalOptions(physics=True, settle_seconds=settle_seconds)
     # The same predictions (prediction is deterministic) resume an interrupted evaluation; others
     # (another checkpoint) replace it.
-    stale = _recorded_fingerprint(evaluation) != run_fingerprint(source, dataset, options)
+    stale = (read_run(evaluation) or {}).get("fingerprint") != run_fingerprint(source, dataset, options)
     summary = timed(
         "evaluate",
         lambda: run_evaluation(

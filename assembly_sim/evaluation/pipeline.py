@@ -344,6 +344,15 @@ def run_fingerprint(source: PredictionSource, dataset: Any, options: EvalOptions
     return _fingerprint(source, dataset, options)["fingerprint"]
 
 
+def read_run(out: str | Path) -> dict[str, Any] | None:
+    """The ``run.json`` of an evaluation folder; None when it is absent or unreadable."""
+    try:
+        run = json.loads((Path(out) / RUN).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    return run if isinstance(run, dict) else None
+
+
 def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool, keep: Path | None = None) -> None:
     """Refuse to mix runs; with ``overwrite`` clear this pipeline's own outputs first.
 
@@ -362,14 +371,9 @@ def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool, keep: Path
             path.unlink(missing_ok=True)
         shutil.rmtree(out / "report_files", ignore_errors=True)
     elif run_path.exists():
-        try:
-            old = json.loads(run_path.read_text(encoding="utf-8"))
-            if not isinstance(old, dict):
-                raise TypeError
-        except (json.JSONDecodeError, UnicodeDecodeError, TypeError):
-            raise UserError(
-                "run.json is unreadable; rerun with --overwrite to start afresh", run_path
-            ) from None
+        old = read_run(out)
+        if old is None:
+            raise UserError("run.json is unreadable; rerun with --overwrite to start afresh", run_path)
         if old.get("fingerprint") != run["fingerprint"]:
             what = [k for k in ("predictions", "dataset_ids_sha256", "options") if old.get(k) != run.get(k)]
             raise UserError(

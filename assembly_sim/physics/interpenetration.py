@@ -92,12 +92,6 @@ def _clipped_edge_ends(v: np.ndarray, edges: np.ndarray, halfspaces: np.ndarray)
     return np.concatenate([p[ok] + enter[ok, None] * d, p[ok] + leave[ok, None] * d])
 
 
-def _face_edges(faces: np.ndarray) -> np.ndarray:
-    """``(E, 2)`` the distinct edges of a triangle mesh ``faces`` ``(m, 3)``."""
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0)
-
-
 def _interior_point(halfspaces: np.ndarray, guesses: np.ndarray) -> np.ndarray | None:
     """A point strictly inside ``A x + b <= 0`` (rows ``[A, b]``), or None if the set has no interior."""
     if len(guesses):
@@ -117,7 +111,7 @@ def _interior_point(halfspaces: np.ndarray, guesses: np.ndarray) -> np.ndarray |
 def hull_intersection_volume(
     hull_a: Hull, eq_a: np.ndarray, pose_a: tuple[np.ndarray, np.ndarray],
     hull_b: Hull, eq_b: np.ndarray, pose_b: tuple[np.ndarray, np.ndarray],
-    edges_a: np.ndarray | None = None, edges_b: np.ndarray | None = None,
+    edges_a: np.ndarray, edges_b: np.ndarray,
 ) -> float | None:
     """Exact volume of the intersection of two posed convex hulls; None when the intersection
     has no interior (the hulls are apart or only touch).
@@ -127,7 +121,7 @@ def hull_intersection_volume(
         eq_a, eq_b: ``(m, 4)`` half-spaces ``n . x + d <= 0`` of each hull (canonical frame).
         pose_a, pose_b: ``(R (3, 3), t (3,))`` canonical -> world.
         edges_a, edges_b: ``(E, 2)`` vertex index pairs of each hull's edges
-            (:attr:`~assembly_sim.physics.separating_axis.HullAxes.edges`; default: from the faces).
+            (:attr:`~assembly_sim.physics.separating_axis.HullAxes.edges`).
 
     The half-space intersection needs a point strictly inside: the mean of the ends of the parts
     of each hull's edges inside the other hull. Those ends include every vertex of the
@@ -140,8 +134,8 @@ def hull_intersection_volume(
     vb = hull_b[0] @ pose_b[0].T + pose_b[1]
     halfspaces = np.concatenate([ha, hb])
     ends = np.concatenate([
-        _clipped_edge_ends(va, _face_edges(hull_a[1]) if edges_a is None else edges_a, hb),
-        _clipped_edge_ends(vb, _face_edges(hull_b[1]) if edges_b is None else edges_b, ha),
+        _clipped_edge_ends(va, edges_a, hb),
+        _clipped_edge_ends(vb, edges_b, ha),
     ])
     if not len(ends):
         return None  # a non-empty intersection has vertices, and they are among the ends

@@ -191,12 +191,7 @@ def build_report(
         raise UserError("no results.jsonl: not an 'assembly-sim evaluate' output folder", out)
     if not 0 <= max_assemblies <= MAX_PICTURES:
         raise UserError(f"--max-assemblies must be between 0 and {MAX_PICTURES}, got {max_assemblies}")
-    try:
-        run = json.loads((out / pipeline.RUN).read_text(encoding="utf-8"))
-    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
-        run = {}
-    if not isinstance(run, dict):
-        run = {}
+    run = pipeline.read_run(out) or {}
     try:
         records = pipeline.check_records(atomic_io.read_jsonl(out / pipeline.RESULTS), out / pipeline.RESULTS)
     except json.JSONDecodeError:
