@@ -161,18 +161,20 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from assembly_sim.datasets.folder import load_dataset
     from assembly_sim.evaluation import pipeline
+    from assembly_sim.evaluation.assess import EvalOptions
     from assembly_sim.evaluation.predictions import open_source
+    from assembly_sim.evaluation.summary import format_summary
 
     dataset = load_dataset(args.dataset)
     source = open_source(args.predictions, seed=args.seed)
-    options = pipeline.EvalOptions(
+    options = EvalOptions(
         args.physics, args.settle_seconds, args.mode, args.threshold, fast_physics=args.fast_physics
     )
     summary = pipeline.run_evaluation(
         dataset, source, args.out, options, workers=args.workers, ray_address=args.ray,
         overwrite=args.overwrite, progress=not args.no_progress,
     )
-    print(pipeline.format_summary(summary))
+    print(format_summary(summary))
     print(f"results: {args.out} ({summary['n_evaluated']} evaluated, {summary['n_skipped']} without a "
           f"prediction, {len(summary['failed'])} failed)")
     if summary.get("input_errors"):
@@ -378,7 +380,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from assembly_sim import demo
-    from assembly_sim.evaluation.pipeline import format_summary
+    from assembly_sim.evaluation.summary import format_summary
 
     if args.count < 1:
         raise UserError(f"--count must be >= 1, got {args.count}")

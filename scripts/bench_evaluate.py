@@ -49,7 +49,7 @@ def _timed_run(ds, source, out: Path, options, workers: int) -> float:
 def _warm_worker(_: int = 0) -> float:
     """What a fresh worker pays before its first assembly: the evaluation and physics imports."""
     t0 = time.perf_counter()
-    import assembly_sim.evaluation.pipeline  # noqa: F401
+    import assembly_sim.evaluation.assess  # noqa: F401
     import assembly_sim.physics.judge  # noqa: F401
 
     return time.perf_counter() - t0
@@ -78,7 +78,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_evaluate_") as tmp_name:
         tmp = Path(tmp_name)
         os.environ["ASSEMBLY_SIM_CACHE"] = args.cache or str(tmp / "hull-cache")
-        from assembly_sim.evaluation import pipeline
+        from assembly_sim.evaluation.assess import EvalOptions
         from assembly_sim.evaluation.predictions import NoisySource
         from assembly_sim.metrics import assembly_metrics
 
@@ -104,10 +104,10 @@ def main() -> int:
             f"{1e3 * max(per_asm):.1f} ms max (largest assembly {max(parts)} parts)"
         )
 
-        t_geo = _timed_run(ds, source, tmp / "geo", pipeline.EvalOptions(physics=False), 1)
+        t_geo = _timed_run(ds, source, tmp / "geo", EvalOptions(physics=False), 1)
         print(f"evaluate --no-physics --workers 1: {1e3 * t_geo / n:.1f} ms/assembly ({t_geo:.2f} s total)")
 
-        phys = pipeline.EvalOptions(physics=True, settle_seconds=args.settle_seconds)
+        phys = EvalOptions(physics=True, settle_seconds=args.settle_seconds)
         t_cold = _timed_run(ds, source, tmp / "cold", phys, 1)
         print(
             f"evaluate --physics --workers 1, cold hull cache: {t_cold / n:.2f} s/assembly "
@@ -117,7 +117,7 @@ def main() -> int:
         print(f"evaluate --physics --workers 1, warm hull cache: {t1 / n:.2f} s/assembly ({t1:.1f} s total)")
         t2 = _timed_run(ds, source, tmp / "w2", phys, 2)
         print(f"evaluate --physics --workers 2, warm hull cache: {t2 / n:.2f} s/assembly ({t2:.1f} s total)")
-        fast = pipeline.EvalOptions(physics=True, settle_seconds=args.settle_seconds, fast_physics=True)
+        fast = EvalOptions(physics=True, settle_seconds=args.settle_seconds, fast_physics=True)
         t_fast = _timed_run(ds, source, tmp / "fast", fast, 1)
         print(f"evaluate --fast-physics --workers 1, warm hull cache: {t_fast / n:.2f} s/assembly "
               f"({t_fast:.1f} s total)")

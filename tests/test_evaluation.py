@@ -13,7 +13,8 @@ import pytest
 from assembly_sim.cli import main
 from assembly_sim.datasets.folder import index_entry, load_dataset, save_assembly, write_index
 from assembly_sim.errors import UserError
-from assembly_sim.evaluation import pipeline
+from assembly_sim.evaluation import assess, pipeline
+from assembly_sim.evaluation.executors import CRASH_MESSAGE
 from assembly_sim.evaluation.predictions import (
     FileSource,
     NoisySource,
@@ -21,11 +22,12 @@ from assembly_sim.evaluation.predictions import (
     open_source,
     write_predictions,
 )
+from assembly_sim.evaluation.results import read_details
 from assembly_sim.metrics import assembly_metrics
 from tests.common import assert_close, box_stack, box_table
 
-NO_PHYSICS = pipeline.EvalOptions(physics=False)
-FAKE_PHYSICS = pipeline.EvalOptions(physics=True, settle_seconds=0.5)
+NO_PHYSICS = assess.EvalOptions(physics=False)
+FAKE_PHYSICS = assess.EvalOptions(physics=True, settle_seconds=0.5)
 
 
 def fake_judge(assembly, poses, settle_seconds):
@@ -254,7 +256,7 @@ def test_cli_bad_options(dataset_root, tmp_path, capsys):
 
 def test_cli_fast_physics_is_recorded_in_run_json(dataset_root, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)
+    monkeypatch.setattr(assess, "_HULL_CACHE", None)
     out = tmp_path / "o"
     args = ["evaluate", str(dataset_root), "--predictions", "gt", "--out", str(out), "--no-progress"]
     assert main([*args, "--fast-physics"]) == 0
@@ -364,8 +366,8 @@ def test_different_run_in_same_folder_is_refused_unless_overwrite(ds, tmp_path):
     pipeline.run_evaluation(ds, open_source("gt"), out, NO_PHYSICS, progress=False)
     for source, options in (
         (NoisySource(0.01), NO_PHYSICS),
-        (open_source("gt"), pipeline.EvalOptions(physics=False, threshold=0.02)),
-        (open_source("gt"), pipeline.EvalOptions(physics=False, mode="image_pa")),
+        (open_source("gt"), assess.EvalOptions(physics=False, threshold=0.02)),
+        (open_source("gt"), assess.EvalOptions(physics=False, mode="image_pa")),
     ):
         with pytest.raises(UserError, match="different run"):
             pipeline.run_evaluation(ds, source, out, options, progress=False)
@@ -422,7 +424,7 @@ def test_ray_local_gives_the_serial_results(ds, tmp_path):
                 "interpenetrating_pairs": [],
             }
 
-        options = pipeline.EvalOptions(physics=True, settle_seconds=0.1)
+        options = assess.EvalOptions(physics=True, settle_seconds=0.1)
         pipeline.run_evaluation(
             ds,
             NoisySource(0.02),
@@ -444,8 +446,8 @@ def test_evaluate_assembly_rejects_nothing_silently(ds):
     asm = ds.get("stack2")
     bad = Prediction(np.concatenate([asm.poses, asm.poses[:1]]), None)
     with pytest.raises(ValueError, match="expected 2 poses"):
-        pipeline.evaluate_assembly(asm, bad, NO_PHYSICS)
-    rec, details = pipeline.evaluate_assembly(asm, Prediction(asm.poses, None), NO_PHYSICS)
+        assess.evaluate_assembly(asm, bad, NO_PHYSICS)
+    rec, details = assess.evaluate_assembly(asm, Prediction(asm.poses, None), NO_PHYSICS)
     assert rec["geometry"]["kt"] is None and details is None
 
 
@@ -461,11 +463,11 @@ def test_judge_extras_go_to_details_and_p_keeps_the_design_keys(ds, tmp_path):
     out = tmp_path / "out"
     pipeline.run_evaluation(ds, NoisySource(0.01), out, FAKE_PHYSICS, judge=judge_with_extras, progress=False)
     recs = read_records(out)
-    details = pipeline.read_details(out)
+    details = read_details(out)
     assert set(details) == set(recs)
     for k, r in recs.items():
         for which in ("prediction", "ground_truth"):
-            assert tuple(r["physics"][which]) == pipeline.RECORD_KEYS
+            assert tuple(r["physics"][which]) == assess.RECORD_KEYS
             assert r["physics"][which]["max_rotation_deg"] is None
             assert set(details[k][which]) == {"final_poses_free", "exploded"}
         assert_close(details[k]["ground_truth"]["final_poses_free"], ds.get(k).poses, rtol=0, atol=0)
@@ -474,12 +476,12 @@ def test_judge_extras_go_to_details_and_p_keeps_the_design_keys(ds, tmp_path):
 def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
     pytest.importorskip("assembly_sim.physics.judge")
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)
+    monkeypatch.setattr(assess, "_HULL_CACHE", None)
     asm = ds.get("stack2")
     lifted = asm.poses.copy()
     lifted[1, 2] -= 0.05  # push the top cube 5 cm into the bottom one
-    rec, details = pipeline.evaluate_assembly(
-        asm, Prediction(lifted, None), pipeline.EvalOptions(settle_seconds=0.5)
+    rec, details = assess.evaluate_assembly(
+        asm, Prediction(lifted, None), assess.EvalOptions(settle_seconds=0.5)
     )
     pred, gt = rec["physics"]["prediction"], rec["physics"]["ground_truth"]
     assert gt["interpenetrating_pairs"] == [] and gt["welded_stable"] and gt["free_stable"]
@@ -489,14 +491,14 @@ def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
 
 def test_fast_physics_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, monkeypatch):
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)
+    monkeypatch.setattr(assess, "_HULL_CACHE", None)
     asm = ds.get("stack2")
     overhang = asm.poses.copy()
     overhang[1, 0] += 0.75 * np.ptp(asm.parts[1].vertices[:, 0])  # the top cube's centre off the edge
     runs = {}
     for fast in (False, True):
-        rec, details = pipeline.evaluate_assembly(
-            asm, Prediction(overhang, None), pipeline.EvalOptions(fast_physics=fast)
+        rec, details = assess.evaluate_assembly(
+            asm, Prediction(overhang, None), assess.EvalOptions(fast_physics=fast)
         )
         runs[fast] = (rec["physics"]["prediction"], details["prediction"])
     (full, full_extra), (fast, fast_extra) = runs[False], runs[True]
@@ -530,5 +532,5 @@ def test_a_native_crash_costs_one_assembly_not_the_run(ds, tmp_path, workers):
         progress=False,
         log=logs.append,
     )
-    assert summary["failed"] == {"stack2": pipeline.CRASH_MESSAGE}
+    assert summary["failed"] == {"stack2": CRASH_MESSAGE}
     assert set(read_records(tmp_path / "out")) == {"box_table", "stack3"}

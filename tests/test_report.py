@@ -16,7 +16,7 @@ from PIL import Image
 from assembly_sim.cli import main
 from assembly_sim.datasets.folder import index_entry, save_assembly, write_index
 from assembly_sim.errors import UserError
-from assembly_sim.evaluation import pipeline
+from assembly_sim.evaluation import assess, pipeline
 from assembly_sim.evaluation.predictions import NoisySource, open_source
 from assembly_sim.report import plots
 from assembly_sim.report.html import build_report, offending_parts, write_report
@@ -74,7 +74,7 @@ def evaluated(dataset_root, tmp_path_factory) -> Path:
         load_dataset(dataset_root),
         NoisySource(0.004, seed=1),
         out,
-        pipeline.EvalOptions(settle_seconds=0.5),
+        assess.EvalOptions(settle_seconds=0.5),
         judge=judge_with_poses,
         progress=False,
     )
@@ -137,7 +137,7 @@ def test_report_without_physics_draws_prediction_from_the_source(dataset_root, t
 
     ds = load_dataset(dataset_root)
     pipeline.run_evaluation(
-        ds, NoisySource(0.05), tmp_path, pipeline.EvalOptions(physics=False), progress=False
+        ds, NoisySource(0.05), tmp_path, assess.EvalOptions(physics=False), progress=False
     )
     text, data = build_report(tmp_path, max_assemblies=2)
     assert set(data["plots"]) == {"part_cd", "pa_vs_parts"}
@@ -234,7 +234,7 @@ def test_report_uses_the_ground_truth_run_too(dataset_root, tmp_path):
         load_dataset(dataset_root),
         open_source("gt"),
         tmp_path,
-        pipeline.EvalOptions(),
+        assess.EvalOptions(),
         judge=judge_with_poses,
         progress=False,
     )

@@ -25,8 +25,10 @@ import pytest
 from assembly_sim.cli import main
 from assembly_sim.datasets import folder, generation, procedural
 from assembly_sim.datasets.folder import load_dataset
-from assembly_sim.evaluation import pipeline
+from assembly_sim.evaluation import assess, pipeline
+from assembly_sim.evaluation.executors import CRASH_MESSAGE
 from assembly_sim.evaluation.predictions import open_source
+from assembly_sim.evaluation.summary import record_row
 from assembly_sim.manual import render_cmd
 from tests.common import box_stack, box_table
 
@@ -348,7 +350,7 @@ def _evaluate(data, out, *extra):
 
 def test_evaluate_interrupted_keeps_records_and_resumes(data, tmp_path, monkeypatch, capsys):
     out = tmp_path / "ev"
-    interrupt_after(monkeypatch, pipeline, "evaluate_assembly", 3)
+    interrupt_after(monkeypatch, assess, "evaluate_assembly", 3)
     assert run(capsys, *_evaluate(data, out))[0] == 130
     kept = (out / "results.jsonl").read_text().splitlines()
     assert len(kept) == 2 and json.loads((out / "summary.json").read_text())["n_evaluated"] == 2
@@ -417,7 +419,7 @@ def test_prediction_too_far_to_measure_is_one_line_error(data, tmp_path, capsys)
 def test_record_with_an_overflowed_distance_still_gets_a_csv_row():
     rec = {"id": "a", "category": "c", "n_parts": 2, "physics": None,
            "geometry": {"scd": None, "pa": 0.5, "sr": 0.0, "kt": None, "part_cd": [0.1, None]}}
-    assert pipeline.record_row(rec)["max_part_cd"] is None
+    assert record_row(rec)["max_part_cd"] is None
 
 
 def crash_on_stack2(assembly, poses, settle_seconds):
@@ -440,10 +442,10 @@ def test_worker_crash_noticed_when_submitting_costs_one_assembly(data, tmp_path,
     monkeypatch.setattr(atomic_io, "append_jsonl", slow_append)
     summary = pipeline.run_evaluation(
         load_dataset(data), open_source("gt"), tmp_path / "ev",
-        pipeline.EvalOptions(physics=True, settle_seconds=0.5), judge=crash_on_stack2, workers=1,
+        assess.EvalOptions(physics=True, settle_seconds=0.5), judge=crash_on_stack2, workers=1,
         isolate=True, progress=False, log=lambda m: None,
     )
-    assert summary["failed"] == {"stack2": pipeline.CRASH_MESSAGE}
+    assert summary["failed"] == {"stack2": CRASH_MESSAGE}
     records = (tmp_path / "ev" / "results.jsonl").read_text().splitlines()
     assert sorted(json.loads(line)["id"] for line in records) == ["box_table", "stack3"]
 

@@ -132,7 +132,7 @@ def test_scenes_built_and_torn_down_thousands_of_times_keep_memory_flat(tmp_path
 def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path, monkeypatch):
     from assembly_sim.datasets.folder import load_dataset
     from assembly_sim.datasets.generation import generate_dataset
-    from assembly_sim.evaluation import pipeline
+    from assembly_sim.evaluation import assess, pipeline
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.physics import collision, shape
 
@@ -141,8 +141,8 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     monkeypatch.setattr(shape, "_MEMO_SIZE", 64)
     monkeypatch.setattr(shape, "_MEMO", OrderedDict())
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "hulls"))
-    monkeypatch.setattr(pipeline, "_HULL_CACHE", None)  # this test's cache, one scene for the run
-    monkeypatch.setattr(pipeline, "_SCENE", None)
+    monkeypatch.setattr(assess, "_HULL_CACHE", None)  # this test's cache, one scene for the run
+    monkeypatch.setattr(assess, "_SCENE", None)
     per_cat = -(-n // len(procedural.CATEGORIES))
     generate_dataset(tmp_path / "data", procedural.CATEGORIES, per_cat, seed=500, progress=False)
     ds = load_dataset(tmp_path / "data")
@@ -150,12 +150,12 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
 
     def judge(assembly, poses, settle_seconds):
         # The real judge, in this process (a judge argument keeps run_evaluation serial here).
-        out = pipeline.physics_judge(assembly, poses, settle_seconds)
+        out = assess.physics_judge(assembly, poses, settle_seconds)
         samples.append(rss_mib())
         return out
 
     source = open_source("noisy:0.02", seed=0)
-    options = pipeline.EvalOptions(physics=True, settle_seconds=2.0)
+    options = assess.EvalOptions(physics=True, settle_seconds=2.0)
     t0 = time.perf_counter()
     summary = pipeline.run_evaluation(ds, source, tmp_path / "eval", options, judge=judge, progress=False)
     wall = time.perf_counter() - t0
@@ -166,10 +166,10 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     again = {}
     for asm_id in ds.ids[:3]:
         asm = ds.get(asm_id)
-        again[asm_id], _ = pipeline.evaluate_assembly(asm, source.predict(asm), options, judge)
+        again[asm_id], _ = assess.evaluate_assembly(asm, source.predict(asm), options, judge)
     identical = all(again[k] == records[k] for k in again)
     gt_source = open_source("gt")
-    gt_first, _ = pipeline.evaluate_assembly(ds.get(ds.ids[0]), gt_source.predict(ds.get(ds.ids[0])),
+    gt_first, _ = assess.evaluate_assembly(ds.get(ds.ids[0]), gt_source.predict(ds.get(ds.ids[0])),
                                              options, judge)
     identical_gt = gt_first["physics"]["prediction"] == records[ds.ids[0]]["physics"]["ground_truth"]
     lo, hi, growth = quarter_growth(run_samples)

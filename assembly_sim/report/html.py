@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ from tqdm import tqdm
 
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
-from assembly_sim.evaluation import pipeline
+from assembly_sim.evaluation import results, summary
 from assembly_sim.report import plots
 
 MAX_PICTURES = 200
@@ -187,23 +186,20 @@ def build_report(
 ) -> tuple[str, dict[str, Any]]:
     """Build the report of an evaluation folder. Returns ``(html_text, report_json)``."""
     out = Path(out_dir)
-    if not (out / pipeline.RESULTS).is_file():
+    if not (out / results.RESULTS).is_file():
         raise UserError("no results.jsonl: not an 'assembly-sim evaluate' output folder", out)
     if not 0 <= max_assemblies <= MAX_PICTURES:
         raise UserError(f"--max-assemblies must be between 0 and {MAX_PICTURES}, got {max_assemblies}")
-    run = pipeline.read_run(out) or {}
-    try:
-        records = pipeline.check_records(atomic_io.read_jsonl(out / pipeline.RESULTS), out / pipeline.RESULTS)
-    except json.JSONDecodeError:
-        raise UserError("results.jsonl has a corrupt record", out / pipeline.RESULTS) from None
+    run = results.read_run(out) or {}
+    records = results.read_records(out)
     if not records:
-        raise UserError("results.jsonl holds no records yet", out / pipeline.RESULTS)
-    details = pipeline.read_details(out)
+        raise UserError("results.jsonl holds no records yet", out / results.RESULTS)
+    details = results.read_details(out)
     options = run.get("options") or {}
     mode = options.get("mode", "manual_pa")
     threshold = float(options.get("threshold", 0.01))
-    summary = pipeline.summarize(records)
-    table = pipeline.summary_rows(summary)
+    means = summary.summarize(records)
+    table = summary.summary_rows(means)
     has_physics = any(r.get("physics") for r in records)
     ranked = sorted(records, key=_badness)
 
@@ -234,7 +230,7 @@ def build_report(
                 cards.append(card)
                 pictured.append(info)
 
-    rows = [pipeline.record_row(r) for r in ranked]
+    rows = [summary.record_row(r) for r in ranked]
     meta = {
         "folder": str(out),
         "predictions": run.get("predictions_spec"),
@@ -245,7 +241,7 @@ def build_report(
     }
     report = {
         "meta": meta,
-        "summary": summary,
+        "summary": means,
         "table": table,
         "plots": {name: caption for name, caption, _ in plot_specs},
         "pictures": pictured,
@@ -284,7 +280,7 @@ def build_report(
         _assembly_table(shown),
         "</body></html>",
     ]
-    return "\n".join(parts), pipeline._jsonable(report)
+    return "\n".join(parts), results.jsonable(report)
 
 
 def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[str, dict[str, Any]]:

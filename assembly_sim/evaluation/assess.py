@@ -1,0 +1,109 @@
+"""The evaluation of one assembly: geometry of a prediction, physics of it and of the ground truth.
+
+:func:`evaluate_assembly` is the unit of work every executor runs (through :func:`task`, which
+never raises); :class:`EvalOptions` are the options that change its results.
+"""
+
+from __future__ import annotations
+
+import functools
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from assembly_sim.assembly import Assembly
+from assembly_sim.evaluation.predictions import Prediction
+from assembly_sim.evaluation.results import jsonable
+from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, assembly_metrics
+from assembly_sim.physics.record import RECORD_KEYS
+
+Judge = Callable[[Assembly, np.ndarray, float], dict]
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    """Options that change results (and so enter the run fingerprint)."""
+
+    physics: bool = True
+    settle_seconds: float = 2.0
+    mode: str = "manual_pa"
+    threshold: float = PA_THRESHOLD
+    fast_physics: bool = False  # settling stops at the first displaced part (figures: lower bounds)
+
+
+_HULL_CACHE: Any = None
+_SCENE: Any = None
+
+
+def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float, fast: bool = False) -> dict:
+    """The physics record of ``poses`` via :func:`assembly_sim.physics.judge.judge_assembly`
+    (``fast``: its ``fast`` mode).
+
+    One hull cache and one PyBullet scene per process, created on first use, so a worker
+    decomposes each part once and connects to PyBullet once.
+    """
+    global _HULL_CACHE, _SCENE
+    from assembly_sim.physics.collision import HullCache
+    from assembly_sim.physics.judge import judge_assembly
+    from assembly_sim.physics.scene import PhysicsScene
+
+    if _HULL_CACHE is None:
+        _HULL_CACHE = HullCache()
+        _SCENE = PhysicsScene(_HULL_CACHE.obj_dir)
+    return judge_assembly(
+        assembly, poses, cache=_HULL_CACHE, settle_seconds=settle_seconds, scene=_SCENE, fast=fast
+    )
+
+
+def evaluate_assembly(
+    assembly: Assembly, prediction: Prediction, options: EvalOptions, judge: Judge | None = None
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Evaluate one assembly: geometry of the prediction, physics of it and of the ground truth.
+
+    Returns:
+        ``(record, details)``: the results record (P restricted to the DESIGN keys) and the
+        judge's other outputs ``{"id", "prediction": {...}, "ground_truth": {...}}`` (None
+        without physics).
+    """
+    geometry = assembly_metrics(
+        assembly, prediction.poses, prediction.order, mode=options.mode, threshold=options.threshold
+    )
+    physics = details = None
+    if options.physics:
+        if judge is None:
+            judge = functools.partial(physics_judge, fast=True) if options.fast_physics else physics_judge
+        full = {
+            "prediction": jsonable(judge(assembly, prediction.poses, options.settle_seconds)),
+            "ground_truth": jsonable(judge(assembly, assembly.poses, options.settle_seconds)),
+        }
+        physics = {w: {k: p.get(k) for k in RECORD_KEYS} for w, p in full.items()}
+        details = {
+            "id": assembly.id,
+            **{w: {k: v for k, v in p.items() if k not in RECORD_KEYS} for w, p in full.items()},
+        }
+    record = {
+        "id": assembly.id,
+        "category": assembly.category,
+        "n_parts": assembly.n_parts,
+        "geometry": geometry,
+        "physics": physics,
+    }
+    return jsonable(record), details
+
+
+TaskResult = tuple[str, tuple | None, str | None]
+
+
+def task(assembly: Assembly, prediction: Prediction, options: EvalOptions, judge: Judge | None) -> TaskResult:
+    """Worker entry point: ``(id, (record, details) or None, error or None)``; never raises, so
+    one bad assembly cannot take the pool down."""
+    try:
+        return assembly.id, evaluate_assembly(assembly, prediction, options, judge), None
+    except Exception as err:  # noqa: BLE001 - reported per assembly, the run goes on
+        last = traceback.extract_tb(err.__traceback__)[-1]
+        where = f"{Path(last.filename).name}:{last.lineno}"
+        return assembly.id, None, f"{type(err).__name__}: {err} ({where})"
