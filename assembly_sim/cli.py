@@ -246,7 +246,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, help="training dataset folder (with rendered manuals)")
     p.add_argument("--out", required=True, help="run folder (config, logs, states, model.safetensors)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
-    p.add_argument("--stage", choices=["order", "pose", "both"], default="both", help="what to train")
+    p.add_argument("--stage", default="both", help="what to train: one stage (order, pose) or both (default)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config value, e.g. pose_train.epochs=5 (repeatable)")
     p.add_argument("--cache", default=None, help="folder for prepared inputs (default DATA/.cache/model)")
@@ -266,13 +266,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
                            cache=args.cache, device=args.device, overrides=args.overrides,
                            progress=not args.no_progress, threads=args.threads,
                            stop_after_epochs=args.stop_after_epochs)
-    for name in ("order", "pose"):
-        row = summary.get(name)
+    for name, row in summary.stages.items():
         if row:
             shown = ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k.startswith(("val_", "train_loss")))
             print(f"{name}: epoch {row.get('epoch')}: {shown}")
-    print(f"run: {summary['run']} ({summary['train']} train, {summary['val']} validation assemblies); "
-          f"checkpoint: {summary.get('checkpoint', 'none yet')}")
+    print(f"run: {summary.run} ({summary.train} train, {summary.val} validation assemblies); "
+          f"checkpoint: {summary.checkpoint or 'none yet'}")
     return 0
 
 

@@ -1,7 +1,8 @@
 """Checkpoints: one ``.safetensors`` file per trained model, and resumable training states.
 
 - A *model checkpoint* (``RUN/model.safetensors``, what ``assembly-sim predict`` reads) holds the
-  weights of the order model (``order.*``) and/or the pose model (``pose.*``) and, in its
+  weights of the networks of the trained stages (:class:`model.stages.Stage`: the order model's
+  tensors prefixed ``order.``, the pose model's ``pose.``) and, in its
   metadata, the full run config as JSON, so it rebuilds its own network. It is plain tensors: no
   pickle, nothing executable.
 - A *training state* (``RUN/<stage>/state.pt``) adds the optimiser state, the epoch and the
@@ -24,23 +25,23 @@ from torch import nn
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from model.config import RunConfig, config_from_dict
+from model.stages import STAGES, Stage, config_stages
 
 FORMAT = "manual-pa-checkpoint"
 VERSION = "1"
-PREFIXES = ("order", "pose")
 
 
 def _unwrap(model: nn.Module) -> nn.Module:
     return model.module if hasattr(model, "module") else model
 
 
-def save_checkpoint(path: str | Path, cfg: RunConfig, models: dict[str, nn.Module]) -> Path:
-    """Write ``models`` (``{"order": ..., "pose": ...}``, either optional) with ``cfg`` to ``path``."""
+def save_checkpoint(path: str | Path, cfg: RunConfig, models: dict[Stage, nn.Module]) -> Path:
+    """Write ``models`` (one network per trained :class:`Stage`) with ``cfg`` to ``path``."""
     from safetensors.torch import save
 
     tensors: dict[str, torch.Tensor] = {}
     for prefix, model in models.items():
-        if prefix not in PREFIXES:
+        if prefix not in STAGES:
             raise ValueError(f"unknown model name {prefix!r}")
         for k, v in _unwrap(model).state_dict().items():
             tensors[f"{prefix}.{k}"] = v.detach().cpu().contiguous()
@@ -48,8 +49,8 @@ def save_checkpoint(path: str | Path, cfg: RunConfig, models: dict[str, nn.Modul
     return atomic_io.write_bytes(path, save(tensors, metadata=meta))
 
 
-def read_checkpoint(path: str | Path) -> tuple[RunConfig, dict[str, dict[str, torch.Tensor]]]:
-    """Read a model checkpoint: its config and ``{"order"/"pose": state_dict}``.
+def read_checkpoint(path: str | Path) -> tuple[RunConfig, dict[Stage, dict[str, torch.Tensor]]]:
+    """Read a model checkpoint: its config and ``{stage: state_dict}``.
 
     Anything that is not a checkpoint written by :func:`save_checkpoint` raises :class:`UserError`.
     """
@@ -74,12 +75,12 @@ def read_checkpoint(path: str | Path) -> tuple[RunConfig, dict[str, dict[str, to
         cfg = config_from_dict(json.loads(meta["config"]), str(path))
     except (KeyError, json.JSONDecodeError) as err:
         raise UserError(f"checkpoint config unreadable ({err})", path) from None
-    states: dict[str, dict[str, torch.Tensor]] = {}
+    states: dict[Stage, dict[str, torch.Tensor]] = {}
     for k, v in tensors.items():
         prefix, _, rest = k.partition(".")
-        if prefix not in PREFIXES:
+        if prefix not in STAGES:
             raise UserError(f"unexpected tensor {k!r}", path)
-        states.setdefault(prefix, {})[rest] = v
+        states.setdefault(Stage(prefix), {})[rest] = v
     return cfg, states
 
 
@@ -128,23 +129,24 @@ def load_state(path: str | Path) -> dict[str, Any]:
         raise UserError(f"unreadable training state ({type(err).__name__}: {err})", path) from None
 
 
-def build_models(cfg: RunConfig, pretrained: bool = True) -> dict[str, nn.Module]:
-    """Fresh networks for ``cfg``: ``{"pose": PoseModel}`` plus ``"order"`` if the run uses order."""
+def build_models(cfg: RunConfig, pretrained: bool = True) -> dict[Stage, nn.Module]:
+    """Fresh networks for ``cfg``, one per stage it trains (:func:`model.stages.config_stages`)."""
     from model.order import OrderModel
     from model.pose import PoseModel
 
-    models: dict[str, nn.Module] = {"pose": PoseModel(cfg.model, pretrained)}
-    if cfg.uses_order:
-        models["order"] = OrderModel(cfg.model, pretrained)
+    # Built pose first, then order: the random initial weights depend on this order.
+    models: dict[Stage, nn.Module] = {Stage.POSE: PoseModel(cfg.model, pretrained)}
+    if Stage.ORDER in config_stages(cfg):
+        models[Stage.ORDER] = OrderModel(cfg.model, pretrained)
     return models
 
 
 def load_models(
     path: str | Path, device: torch.device | str = "cpu"
-) -> tuple[RunConfig, dict[str, nn.Module]]:
+) -> tuple[RunConfig, dict[Stage, nn.Module]]:
     """Rebuild the networks stored in a model checkpoint, in eval mode on ``device``.
 
-    Returns the config and the models the checkpoint holds (``"order"`` and/or ``"pose"``).
+    Returns the config and the models the checkpoint holds, by stage.
     """
     cfg, states = read_checkpoint(path)
     fresh = build_models(cfg, pretrained=False)

@@ -21,20 +21,9 @@ import numpy as np
 import torch
 from scipy.optimize import linear_sum_assignment
 
-PA_THRESHOLD = 0.01
-MATCH_CLAMP = 1.0
-
-
-def quat_rotate(q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-    """Rotate points ``p (..., P, 3)`` by unit quaternions ``q (..., 4)`` (wxyz)."""
-    w, v = q[..., None, :1], q[..., None, 1:]
-    t = 2.0 * torch.cross(v.expand_as(p), p, dim=-1)
-    return p + w * t + torch.cross(v.expand_as(p), t, dim=-1)
-
-
-def transform(poses: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-    """``R(q) p + t`` for poses ``(..., 7)`` and points ``(..., P, 3)``."""
-    return quat_rotate(poses[..., 3:], p) + poses[..., None, :3]
+from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD
+from assembly_sim.metrics.matching import MATCH_CLAMP
+from model.torch_pose import apply_pose, quat_rotate
 
 
 def sq_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -87,8 +76,8 @@ def match_within_groups(
                 continue
             m = torch.as_tensor(members, device=pred.device)
             pts = points[bi, m]
-            posed_pred = transform(pred[bi, m], pts)  # (G, P, 3)
-            posed_gt = transform(gt[bi, m], pts)
+            posed_pred = apply_pose(pred[bi, m], pts)  # (G, P, 3)
+            posed_gt = apply_pose(gt[bi, m], pts)
             k = len(members)
             cost = chamfer(
                 posed_pred[:, None].expand(k, k, *pts.shape[1:]), posed_gt[None].expand(k, k, *pts.shape[1:])
@@ -148,8 +137,8 @@ def pose_losses(
     l_c[valid] = chamfer(rot_pred, rot_gt)
     l_e[valid] = ((rot_pred - rot_gt) ** 2).sum(-1).mean(-1)
     sp = points[:, :, : (shape_points or points.shape[2])]
-    posed_pred = transform(pred, sp)
-    posed_gt = transform(target, sp)
+    posed_pred = apply_pose(pred, sp)
+    posed_gt = apply_pose(target, sp)
     shape = []
     for b in range(pred.shape[0]):
         m = part_mask[b]
@@ -189,8 +178,8 @@ def assembly_metrics(
     matched_pred = gather_parts(pred, inv)
     b, n = part_mask.shape
     part_cd = torch.zeros(b, n, device=pred.device, dtype=pred.dtype)
-    posed_pred = transform(matched_pred[part_mask], points[part_mask])
-    posed_gt = transform(gt[part_mask], points[part_mask])
+    posed_pred = apply_pose(matched_pred[part_mask], points[part_mask])
+    posed_gt = apply_pose(gt[part_mask], points[part_mask])
     part_cd[part_mask] = chamfer(posed_pred, posed_gt, chunk=16)
     ok = (part_cd <= threshold) & part_mask
     n_real = part_mask.sum(1).clamp_min(1)

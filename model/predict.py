@@ -25,6 +25,7 @@ from assembly_sim.errors import UserError
 from model.config import RunConfig
 from model.data import Batch, collate, encoder_points, make_sample, manual_folder_name, render_hint
 from model.order import OrderModel, order_from_steps, predict_steps
+from model.stages import Stage
 
 ORDER_MODES = ("predicted", "gt", "none")
 
@@ -37,12 +38,12 @@ def default_order_mode(cfg: RunConfig) -> str:
 
 
 def check_modes(
-    cfg: RunConfig, models: dict[str, nn.Module], order: str, conditioning: str, source: str
+    cfg: RunConfig, models: dict[Stage, nn.Module], order: str, conditioning: str, source: str
 ) -> None:
     """Raise :class:`UserError` when the requested modes do not fit the checkpoint."""
     if order not in ORDER_MODES:
         raise UserError(f"--order must be one of {', '.join(ORDER_MODES)}, got {order!r}")
-    if "pose" not in models:
+    if Stage.POSE not in models:
         raise UserError("checkpoint holds no pose model (train the pose stage first)", source)
     if conditioning != cfg.model.conditioning:
         raise UserError(
@@ -53,14 +54,14 @@ def check_modes(
         raise UserError("checkpoint was trained with order guidance; use --order predicted or gt", source)
     if order != "none" and not uses_pe:
         raise UserError("checkpoint was trained without order guidance; use --order none", source)
-    if order == "predicted" and "order" not in models:
+    if order == "predicted" and Stage.ORDER not in models:
         raise UserError("checkpoint holds no order model; use --order gt", source)
 
 
 @torch.no_grad()
 def infer_batch(
     cfg: RunConfig,
-    models: dict[str, nn.Module],
+    models: dict[Stage, nn.Module],
     batch: Batch,
     order: str,
 ) -> tuple[list[np.ndarray] | None, torch.Tensor]:
@@ -70,7 +71,7 @@ def infer_batch(
     steps_list = None
     input_steps = batch.gt_steps
     if order == "predicted":
-        order_model: OrderModel = models["order"]
+        order_model: OrderModel = models[Stage.ORDER]
         steps_list = predict_steps(
             order_model,
             points,
@@ -85,7 +86,7 @@ def infer_batch(
             input_steps[b, : len(s)] = torch.as_tensor(s, device=input_steps.device)
     elif order == "gt":
         steps_list = [batch.gt_steps[b, :n].cpu().numpy() for b, n in enumerate(batch.n_parts)]
-    poses = models["pose"](points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance)
+    poses = models[Stage.POSE](points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance)
     return steps_list, poses
 
 
@@ -111,7 +112,7 @@ def predict_dataset(
     Returns a summary: counts and latency per assembly in milliseconds (model only: order
     model, Hungarian matching and pose model; reading the inputs is timed apart).
     """
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.manual import Manual
     from assembly_sim.manual.manual import MANUAL_JSON
     from model.checkpoint import load_models

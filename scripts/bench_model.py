@@ -19,7 +19,8 @@ from model.checkpoint import build_models
 from model.config import RunConfig, load_config
 from model.data import Batch, collate
 from model.pose import count_parameters
-from model.train import order_step, pose_step
+from model.stages import STAGES, Stage
+from model.steps import step_function
 
 
 def synthetic_batch(n_manuals: int, n_parts: int, cfg: RunConfig, seed: int = 0) -> Batch:
@@ -82,9 +83,10 @@ def main() -> None:
         print(f"  {name} model: {n / 1e6:.2f} M trainable parameters")
     print(f"  checkpoint size about {total_bytes / 2**20:.1f} MiB")
     gen = torch.Generator().manual_seed(0)
-    for name, step in (("order", order_step), ("pose", pose_step)):
+    for name in STAGES:
         if name not in models:
             continue
+        step = step_function(name)
         model = models[name].train()
         opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
 
@@ -99,7 +101,7 @@ def main() -> None:
             f"  {name} training step (batch {args.batch} x {args.parts} parts): {sec:.3f} s "
             f"= {sec / args.batch * 1e3:.1f} ms per assembly"
         )
-    pose = models["pose"].eval()
+    pose = models[Stage.POSE].eval()
     one = synthetic_batch(1, args.parts, cfg, seed=1)
     with torch.no_grad():
         sec = _time(

@@ -17,6 +17,7 @@ from model.checkpoint import (
     save_checkpoint,
     save_state,
 )
+from model.stages import STAGES, Stage
 from tests.model_helpers import state_equal, synthetic_batch, tiny_config
 
 
@@ -26,7 +27,7 @@ def test_round_trip_is_exact(tmp_path):
     models = build_models(cfg)
     path = save_checkpoint(tmp_path / "m.safetensors", cfg, models)
     cfg2, loaded = load_models(path)
-    assert cfg2 == cfg and loaded.keys() == {"order", "pose"}
+    assert cfg2 == cfg and loaded.keys() == set(STAGES)
     for k in models:
         assert state_equal(models[k].state_dict(), loaded[k].state_dict())
     batch = synthetic_batch([4, 6], cfg)
@@ -39,11 +40,11 @@ def test_round_trip_is_exact(tmp_path):
         batch.instance,
     )
     with torch.no_grad():
-        assert torch.equal(models["pose"].eval()(*args), loaded["pose"](*args))
+        assert torch.equal(models[Stage.POSE].eval()(*args), loaded[Stage.POSE](*args))
 
 
 def test_training_state_loads_with_weights_only(tmp_path):
-    model = build_models(tiny_config())["pose"]
+    model = build_models(tiny_config())[Stage.POSE]
     opt = torch.optim.AdamW(model.parameters())
     model(*_args(model)).sum().backward()
     opt.step()

@@ -13,8 +13,6 @@ from model.losses import (
     chamfer,
     match_within_groups,
     pose_losses,
-    quat_rotate,
-    transform,
 )
 from tests.common import assert_close, box_table
 
@@ -28,16 +26,6 @@ def _tensors(asm, poses=None):
     gid = torch.as_tensor(asm.group_ids)[None]
     mask = torch.ones(1, asm.n_parts, dtype=torch.bool)
     return pred, gt, pts, gid, mask
-
-
-def test_quaternion_rotation_matches_numpy():
-    rng = np.random.default_rng(0)
-    q = P.random_quat(rng, 5)
-    p = rng.normal(size=(5, 30, 3))
-    ref = np.einsum("nij,npj->npi", P.quat_to_matrix(q), p)
-    assert_close(quat_rotate(torch.as_tensor(q), torch.as_tensor(p)), ref, atol=1e-10)
-    pose = np.concatenate([rng.normal(size=(5, 3)), q], axis=1)
-    assert_close(transform(torch.as_tensor(pose), torch.as_tensor(p)), P.apply_pose(pose, p), atol=1e-10)
 
 
 def test_chamfer_matches_reference_and_is_differentiable():

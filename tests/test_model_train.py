@@ -10,7 +10,10 @@ import torch
 from assembly_sim.errors import UserError
 from model.checkpoint import build_models, load_state, read_checkpoint
 from model.config import TrainConfig
-from model.train import learning_rate, order_step, pose_step, run_training
+from model.loop import learning_rate
+from model.stages import STAGES, Stage
+from model.steps import step_function
+from model.train import run_training
 from tests.model_helpers import state_equal, synthetic_batch, tiny_config, write_box_dataset
 
 
@@ -19,13 +22,13 @@ def box_data(tmp_path_factory):
     return write_box_dataset(tmp_path_factory.mktemp("boxes"))
 
 
-@pytest.mark.parametrize("stage", ["order", "pose"])
+@pytest.mark.parametrize("stage", STAGES)
 def test_training_steps_lower_the_loss(stage):
     torch.manual_seed(0)
     cfg = tiny_config()
     model = build_models(cfg)[stage]
     batch = synthetic_batch([3, 5, 8, 4], cfg)
-    step = order_step if stage == "order" else pose_step
+    step = step_function(stage)
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
     losses = []
     for k in range(25):
@@ -54,20 +57,20 @@ def _rows(path):
 def test_resume_continues_exactly(box_data, tmp_path):
     kw = dict(cache=tmp_path / "cache", progress=False)
     full = run_training("tiny", box_data, tmp_path / "full", **kw)
-    assert full["order"]["epoch"] == 2 and full["pose"]["epoch"] == 2
+    assert full.stages[Stage.ORDER]["epoch"] == 2 and full.stages[Stage.POSE]["epoch"] == 2
     part = tmp_path / "part"
     first = run_training("tiny", box_data, part, stop_after_epochs=1, **kw)
-    assert first["order"]["epoch"] == 1 and "pose" not in first  # pose waits for the finished order model
+    assert first.stages[Stage.ORDER]["epoch"] == 1 and Stage.POSE not in first.stages  # waits for order
     run_training(None, box_data, part, resume=True, stop_after_epochs=1, **kw)
     run_training(None, box_data, part, resume=True, **kw)
-    for stage in ("order", "pose"):
+    for stage in STAGES:
         a, b = load_state(tmp_path / "full" / stage / "state.pt"), load_state(part / stage / "state.pt")
         assert a["epoch"] == b["epoch"] == 2
         assert state_equal(a["model"], b["model"]), stage
         assert _rows(tmp_path / "full" / stage / "log.csv") == _rows(part / stage / "log.csv")
     cfg_a, states_a = read_checkpoint(tmp_path / "full" / "model.safetensors")
     cfg_b, states_b = read_checkpoint(part / "model.safetensors")
-    assert cfg_a == cfg_b and states_a.keys() == states_b.keys() == {"order", "pose"}
+    assert cfg_a == cfg_b and states_a.keys() == states_b.keys() == set(STAGES)
     assert all(state_equal(states_a[k], states_b[k]) for k in states_a)
 
 
@@ -80,7 +83,7 @@ def test_run_folder_rules(box_data, tmp_path):
     with pytest.raises(UserError, match="config differs"):
         run_training("tiny", box_data, run, resume=True, overrides=["model.dim=64"], **kw)
     summary = run_training("tiny", box_data, run, stage="pose", **kw)  # the second stage needs no --resume
-    assert summary["pose"]["epoch"] == 2
+    assert summary.stages[Stage.POSE]["epoch"] == 2
     with pytest.raises(UserError, match="--config is required"):
         run_training(None, box_data, tmp_path / "fresh", **kw)
     with pytest.raises(UserError, match="unknown key"):

@@ -508,10 +508,10 @@ def _train(data, run_dir, tmp_path, *extra):
 
 
 def test_train_interrupted_resumes_with_resume(data, tmp_path, monkeypatch, capsys):
-    import model.train as train
+    import model.steps as steps
 
     run_dir = tmp_path / "run"
-    interrupt_after(monkeypatch, train, "order_step", 2)  # one batch per epoch: epoch 2's batch
+    interrupt_after(monkeypatch, steps, "order_step", 2)  # one batch per epoch: epoch 2's batch
     rc, lines = run(capsys, *_train(data, run_dir, tmp_path))
     assert rc == 130 and lines[-1].endswith("rerun with --resume to resume")
     log = (run_dir / "order" / "log.csv").read_text()
