@@ -59,6 +59,7 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
+    from assembly_sim.commands.generate import generate
     from assembly_sim.datasets import generation, procedural
 
     cats = list(procedural.CATEGORIES) if args.category == "all" else [args.category]
@@ -80,7 +81,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         entries = [{"category": a.category, "n_parts": a.n_parts} for a in asms]
         templates = {c: [a.metadata["template"] for a in asms if a.category == c] for c in cats}
     else:
-        entries = generation.generate_dataset(
+        entries = generate(
             args.out, cats, args.count, args.seed, args.max_parts, preview=args.preview, obj=args.obj,
             progress=not args.no_progress,
         )
@@ -94,25 +95,32 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 def _add_convert(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "convert", help="copy a Manual-PA or IKEA-Manual layout dataset into this project's layout"
+        "convert",
+        help="copy a dataset (Manual-PA, IKEA-Manual or a parts tree of OBJs) into this project's layout",
     )
-    p.add_argument("src", help="dataset folder in any readable layout")
-    p.add_argument("--out", required=True, help="dataset folder to write")
+    p.add_argument("src", help="dataset folder in any readable layout, or a <Category>/<name>/*.obj tree")
+    p.add_argument("--out", required=True, help="dataset folder to write (a rerun resumes)")
+    p.add_argument("--up", choices=["y", "z"], default=None,
+                   help="up axis of a parts tree's meshes (default y, as IKEA-Manual)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_convert)
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
     from assembly_sim.datasets import generation
+    from assembly_sim.datasets.convert import convert_dataset
 
-    entries = generation.convert_dataset(args.src, args.out)
-    print(generation.summarize(entries))
-    print(f"dataset: {args.out} ({len(entries)} assemblies)")
-    return 0
+    result = convert_dataset(args.src, args.out, up=args.up, progress=not args.no_progress)
+    if result.entries:
+        print(generation.summarize(result.entries))
+    skipped = f", {len(result.skipped)} skipped (see the warnings)" if result.skipped else ""
+    print(f"dataset: {args.out} ({len(result.entries)} assemblies{skipped})")
+    return 2 if result.skipped else 0  # unreadable source assemblies: the user has something to fix
 
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="draw the instruction manual of every assembly in a dataset folder")
-    p.add_argument("dataset", help="dataset folder (this project's layout)")
+    p.add_argument("dataset", help="dataset folder (this project's layout; convert others first)")
     p.add_argument("--views", choices=["single", "multi"], default="single",
                    help="single: every step from view 0; multi: random cube views, last step view 0")
     p.add_argument("--multi-part", action="store_true", help="one step per group of equivalent parts")
@@ -124,7 +132,8 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from assembly_sim.manual.render_cmd import manual_subfolder, render_dataset
+    from assembly_sim.commands.render import render_dataset
+    from assembly_sim.manual.writing import manual_subfolder
 
     counts = render_dataset(args.dataset, args.views, args.multi_part, args.size, args.overwrite, args.seed,
                             progress=not args.no_progress)
@@ -159,7 +168,7 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation import pipeline
     from assembly_sim.evaluation.assess import EvalOptions
     from assembly_sim.evaluation.predictions import open_source
@@ -215,7 +224,7 @@ def _add_decompose(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_decompose(args: argparse.Namespace) -> int:
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.physics.collision import HullCache, decompose_dataset
 
     if args.workers < 1:

@@ -44,13 +44,13 @@ def run_demo(
         count: assemblies per category.
         workers: evaluation worker processes.
     """
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.commands.render import render_dataset
     from assembly_sim.datasets.generation import generate_dataset
+    from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation.assess import EvalOptions
     from assembly_sim.evaluation.pipeline import run_evaluation, run_fingerprint
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.evaluation.results import read_run
-    from assembly_sim.manual.render_cmd import render_dataset
     from assembly_sim.report.html import write_report
 
     out = Path(out)

@@ -177,7 +177,7 @@ def check_source(category: str, dataset: str | None) -> None:
     from assembly_sim.errors import UserError
 
     if dataset is not None:
-        from assembly_sim.datasets.folder import load_dataset
+        from assembly_sim.datasets.opener import load_dataset
 
         if len(load_dataset(dataset)) == 0:  # reads the index only
             raise UserError("dataset has no assemblies", dataset)

@@ -76,7 +76,7 @@ class DatasetSource(AssemblySource):
 
     def __init__(self, root: str | Path, cache_size: int = 64) -> None:
         super().__init__(cache_size)
-        from assembly_sim.datasets.folder import load_dataset
+        from assembly_sim.datasets.opener import load_dataset
 
         self.root = str(root)
         self._dataset = load_dataset(root)

@@ -41,7 +41,7 @@ CACHE_VERSION = 1
 
 def manual_folder_name(cfg: RunConfig) -> str:
     """The manual subfolder (inside each assembly folder) this config reads."""
-    from assembly_sim.manual.render_cmd import manual_subfolder
+    from assembly_sim.manual.writing import manual_subfolder
 
     return manual_subfolder(cfg.data.views, cfg.model.multi_part)
 

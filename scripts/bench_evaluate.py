@@ -22,7 +22,7 @@ from pathlib import Path
 
 
 def _dataset(args: argparse.Namespace, tmp: Path):
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
 
     if args.dataset:
         return load_dataset(args.dataset)

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from assembly_sim.commands.render import render_dataset
 from assembly_sim.datasets import folder
-from assembly_sim.manual.render_cmd import render_dataset
 from model.config import RunConfig, load_config
 from model.data import Batch, collate
 from tests.common import box_stack, box_table

@@ -6,7 +6,7 @@ import pytest
 
 from assembly_sim.cli import main
 from assembly_sim.datasets import procedural
-from assembly_sim.datasets.folder import load_dataset
+from assembly_sim.datasets.opener import load_dataset
 
 
 def test_generate_writes_loadable_dataset(tmp_path, capsys):

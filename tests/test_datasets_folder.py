@@ -3,7 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from assembly_sim.datasets.folder import index_entry, load_assembly, load_dataset, save_assembly, write_index
+from assembly_sim.datasets.folder import index_entry, load_assembly, save_assembly, write_index
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.errors import UserError
 from tests.common import assert_close, box_stack, box_table
 

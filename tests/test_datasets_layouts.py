@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from assembly_sim import pose as P
-from assembly_sim.datasets.folder import load_dataset
 from assembly_sim.datasets.layouts import Y_UP_TO_Z_UP
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.errors import UserError
 from assembly_sim.geometry.obj import write_obj
 from tests.common import assert_close, box_table

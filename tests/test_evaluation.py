@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from assembly_sim.cli import main
-from assembly_sim.datasets.folder import index_entry, load_dataset, save_assembly, write_index
+from assembly_sim.datasets.folder import index_entry, save_assembly, write_index
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation import assess, pipeline
 from assembly_sim.evaluation.executors import CRASH_MESSAGE

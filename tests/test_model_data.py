@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from assembly_sim.datasets.folder import load_dataset
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.errors import UserError
 from assembly_sim.manual import render_manual
 from model.config import load_config

@@ -9,7 +9,7 @@ import pytest
 
 from assembly_sim import pose as P
 from assembly_sim.cli import main
-from assembly_sim.datasets.folder import load_dataset
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.metrics.assembly_metrics import assembly_metrics
 from model.checkpoint import build_models, save_checkpoint
 from model.predict import predict_dataset

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from assembly_sim.cli import main
-from assembly_sim.datasets.folder import index_entry, load_dataset, save_assembly, write_index
+from assembly_sim.datasets.folder import index_entry, save_assembly, write_index
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.physics import collision
 from assembly_sim.physics.collision import HullCache, decompose_dataset
 from tests.common import box_stack, box_table

@@ -67,7 +67,7 @@ def dataset_root(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def evaluated(dataset_root, tmp_path_factory) -> Path:
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
 
     out = tmp_path_factory.mktemp("eval")
     pipeline.run_evaluation(
@@ -133,7 +133,7 @@ def test_pictures_are_capped_and_worst_first(evaluated):
 
 
 def test_report_without_physics_draws_prediction_from_the_source(dataset_root, tmp_path):
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
 
     ds = load_dataset(dataset_root)
     pipeline.run_evaluation(
@@ -228,7 +228,7 @@ def test_dataset_plots_are_pngs(evaluated):
 
 
 def test_report_uses_the_ground_truth_run_too(dataset_root, tmp_path):
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
 
     pipeline.run_evaluation(
         load_dataset(dataset_root),

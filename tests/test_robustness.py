@@ -23,13 +23,15 @@ import numpy as np
 import pytest
 
 from assembly_sim.cli import main
-from assembly_sim.datasets import folder, generation, procedural
-from assembly_sim.datasets.folder import load_dataset
+from assembly_sim.commands import generate as generate_command
+from assembly_sim.commands.render import render_dataset
+from assembly_sim.datasets import folder, procedural
+from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.evaluation import assess, pipeline
 from assembly_sim.evaluation.executors import CRASH_MESSAGE
 from assembly_sim.evaluation.predictions import open_source
 from assembly_sim.evaluation.summary import record_row
-from assembly_sim.manual import render_cmd
+from assembly_sim.manual import writing as manual_writing
 from tests.common import box_stack, box_table
 
 P_RECORD = {
@@ -104,7 +106,7 @@ def template(tmp_path_factory) -> Path:
     for a in asms:
         folder.save_assembly(a, root / a.id)
     folder.write_index(root, [folder.index_entry(a, a.id) for a in asms])
-    render_cmd.render_dataset(root, size=64, progress=False)
+    render_dataset(root, size=64, progress=False)
     return root
 
 
@@ -265,7 +267,7 @@ def test_generate_regenerates_an_assembly_json_damaged_beyond_json(tmp_path, cap
 
 def test_generate_interrupted_before_the_preview_adds_it_on_rerun(tmp_path, monkeypatch, capsys):
     out = tmp_path / "ds"
-    interrupt_after(monkeypatch, generation, "write_preview", 2)
+    interrupt_after(monkeypatch, generate_command, "write_preview", 2)
     assert run(capsys, "generate", "--count", "3", "--out", out, "--preview")[0] == 130
     assert (out / "chair_000001" / "assembly.json").exists()  # saved, its preview not yet
     assert not (out / "chair_000001" / "preview.png").exists()
@@ -311,7 +313,7 @@ def test_convert_interrupted_resumes_and_redoes_a_damaged_assembly(data, tmp_pat
 def test_render_interrupted_resumes_without_redoing_finished_manuals(data, monkeypatch, capsys):
     for sub in data.glob("*/manual"):
         shutil.rmtree(sub)
-    interrupt_after(monkeypatch, render_cmd, "render_manual", 2)
+    interrupt_after(monkeypatch, manual_writing, "render_manual", 2)
     assert run(capsys, "render", data, "--size", "64")[0] == 130
     done = stamps(data, "box_table/manual/*")
     assert "box_table/manual/manual.json" in done

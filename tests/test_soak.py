@@ -130,8 +130,8 @@ def test_scenes_built_and_torn_down_thousands_of_times_keep_memory_flat(tmp_path
 
 
 def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path, monkeypatch):
-    from assembly_sim.datasets.folder import load_dataset
     from assembly_sim.datasets.generation import generate_dataset
+    from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation import assess, pipeline
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.physics import collision, shape

@@ -12,20 +12,20 @@ Layout::
         manual/ ...              written by ``assembly-sim render``
 
 ``assembly.json`` is written last, so an assembly folder without it is incomplete and is redone.
-:func:`load_dataset` also reads the public layouts (Manual-PA release, IKEA-Manual) read-only; see
-:mod:`assembly_sim.datasets.layouts`.
+:func:`open_index` opens such a folder; :func:`assembly_sim.datasets.opener.load_dataset` opens
+it or any other layout.
 """
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 
 from assembly_sim import atomic_io
 from assembly_sim.assembly import MAX_PARTS, Assembly, Part
+from assembly_sim.datasets.dataset import Dataset, read_json
+from assembly_sim.datasets.ids import check_id
 from assembly_sim.errors import UserError
 from assembly_sim.geometry.obj import read_obj, write_obj
 
@@ -59,19 +59,6 @@ def save_assembly(assembly: Assembly, folder: str | Path) -> Path:
     return folder
 
 
-def read_json(path: Path):
-    """Parse a JSON file; a missing, unreadable or malformed file raises :class:`UserError`."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise UserError("file not found", path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"malformed JSON ({err})", path) from None
-    except OSError as err:  # a folder in its place, no permission
-        raise UserError(f"unreadable ({err.strerror or err})", path) from None
-
-
 def load_assembly(folder: str | Path, max_parts: int = MAX_PARTS) -> Assembly:
     """Read one assembly folder written by :func:`save_assembly`; bad content raises :class:`UserError`."""
     folder = Path(folder)
@@ -85,6 +72,7 @@ def load_assembly(folder: str | Path, max_parts: int = MAX_PARTS) -> Assembly:
         asm_id, category = str(meta["id"]), str(meta["category"])
     except (KeyError, TypeError, ValueError) as err:
         raise UserError(f"missing or malformed field ({err})", folder / ASSEMBLY_JSON) from None
+    check_id(asm_id, folder / ASSEMBLY_JSON)
     if n > max_parts:
         raise UserError(f"{n} parts exceed the configured maximum of {max_parts}", folder / ASSEMBLY_JSON)
     points_path = folder / "points.npy"
@@ -128,64 +116,6 @@ def index_entry(assembly: Assembly, path: str) -> dict:
     return {"id": assembly.id, "category": assembly.category, "n_parts": assembly.n_parts, "path": path}
 
 
-class Dataset:
-    """A read-only, lazily loaded collection of assemblies.
-
-    ``len(ds)``, ``ds.ids``, ``ds[i]`` / ``ds.get(id)`` (an :class:`Assembly`), iteration, and
-    ``ds.assembly_dir(id)`` (the writable folder of an assembly; only for the project's own layout).
-    """
-
-    def __init__(
-        self,
-        root: Path,
-        entries: list[dict],
-        loader: Callable[[dict], Assembly],
-        layout: str = FORMAT,
-    ) -> None:
-        self.root = root
-        self.layout = layout
-        self._entries = entries
-        self._by_id = {e["id"]: e for e in entries}
-        self._loader = loader
-
-    @property
-    def ids(self) -> list[str]:
-        """Assembly ids in index order."""
-        return [e["id"] for e in self._entries]
-
-    @property
-    def entries(self) -> list[dict]:
-        """Index entries (id, category, n_parts, ...) without loading any assembly."""
-        return list(self._entries)
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def __getitem__(self, i: int) -> Assembly:
-        return self._loader(self._entries[i])
-
-    def __iter__(self) -> Iterator[Assembly]:
-        for e in self._entries:
-            yield self._loader(e)
-
-    def __contains__(self, assembly_id: str) -> bool:
-        return assembly_id in self._by_id
-
-    def get(self, assembly_id: str) -> Assembly:
-        """The assembly with id ``assembly_id`` (``KeyError`` if absent)."""
-        return self._loader(self._by_id[assembly_id])
-
-    def assembly_dir(self, assembly_id: str) -> Path:
-        """The folder holding ``assembly_id`` (manuals are written inside it)."""
-        if self.layout != FORMAT:
-            raise UserError(
-                f"a {self.layout} dataset is read-only; convert it first with "
-                "'assembly-sim convert SRC --out DIR'",
-                self.root,
-            )
-        return self.root / self._by_id[assembly_id]["path"]
-
-
 def _load_listed(root: Path, entry: dict, max_parts: int) -> Assembly:
     """The assembly an index entry points at; it must carry the entry's id (results are keyed by it)."""
     asm = load_assembly(root / entry["path"], max_parts)
@@ -200,8 +130,8 @@ def _load_listed(root: Path, entry: dict, max_parts: int) -> Assembly:
 def check_entries(entries: list, index: str | Path) -> None:
     """Raise :class:`UserError` unless ``entries`` are index entries a :class:`Dataset` can serve.
 
-    Each must be an object with a string ``id`` (unique) and a relative ``path`` inside the
-    dataset folder; ``n_parts``, when present, an integer.
+    Each must be an object with a safe ``id`` (unique; see :mod:`assembly_sim.datasets.ids`) and a
+    relative ``path`` inside the dataset folder; ``n_parts``, when present, an integer.
     """
     seen: set[str] = set()
     for k, e in enumerate(entries):
@@ -209,6 +139,7 @@ def check_entries(entries: list, index: str | Path) -> None:
             raise UserError(f"entry {k} lacks 'id' or 'path'", index)
         if not isinstance(e["id"], str) or not isinstance(e["path"], str) or not e["path"]:
             raise UserError(f"entry {k}: 'id' and 'path' must be strings", index)
+        check_id(e["id"], index, f"entry {k}: assembly id")
         if Path(e["path"]).is_absolute() or ".." in Path(e["path"]).parts:
             raise UserError(f"entry {k}: path {e['path']!r} leaves the dataset folder", index)
         n = e.get("n_parts")
@@ -219,31 +150,14 @@ def check_entries(entries: list, index: str | Path) -> None:
         seen.add(e["id"])
 
 
-def load_dataset(root: str | Path, max_parts: int = MAX_PARTS) -> Dataset:
-    """Open a dataset folder: the project's layout, or a public one (Manual-PA release, IKEA-Manual).
-
-    Raises :class:`UserError` naming the folder when it is missing or in no known layout.
-    """
-    root = Path(root)
-    if not root.is_dir():
-        raise UserError("dataset folder not found", root)
+def open_index(root: Path, max_parts: int = MAX_PARTS) -> Dataset:
+    """The dataset that ``root/index.json`` (this project's layout) lists; bad index: :class:`UserError`."""
     index = root / INDEX
-    if index.exists():
-        meta = read_json(index)
-        if not isinstance(meta, dict) or meta.get("format") != FORMAT or not isinstance(
-            meta.get("assemblies"), list
-        ):
-            raise UserError(f"not an {FORMAT} index", index)
-        entries = meta["assemblies"]
-        check_entries(entries, index)
-        return Dataset(root, entries, lambda e: _load_listed(root, e, max_parts))
-    from assembly_sim.datasets import layouts
-
-    found = layouts.detect(root, max_parts)
-    if found is None:
-        raise UserError(
-            "not a dataset folder: no index.json (assembly-sim layout), data/*/meta.json "
-            "(Manual-PA layout) or main_data.json (IKEA-Manual layout)",
-            root,
-        )
-    return found
+    meta = read_json(index)
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT or not isinstance(
+        meta.get("assemblies"), list
+    ):
+        raise UserError(f"not an {FORMAT} index", index)
+    entries = meta["assemblies"]
+    check_entries(entries, index)
+    return Dataset(root, entries, lambda e: _load_listed(root, e, max_parts), FORMAT, writable=True)

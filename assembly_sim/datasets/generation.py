@@ -8,7 +8,7 @@ cover every complete assembly in the folder.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,8 @@ from tqdm import tqdm
 from assembly_sim.assembly import MAX_PARTS, Assembly
 from assembly_sim.datasets import folder
 from assembly_sim.errors import UserError
+
+Extra = Callable[[Assembly, Path], object]
 
 
 def _existing_entry(path: Path, category: str, seed: int, max_parts: int) -> dict | None:
@@ -41,13 +43,14 @@ def generate_dataset(
     count: int,
     seed: int = 0,
     max_parts: int = MAX_PARTS,
-    preview: bool = False,
-    obj: bool = False,
+    extras: Mapping[str, Extra] | None = None,
     progress: bool = True,
 ) -> list[dict]:
     """Generate ``count`` assemblies per category (seeds ``seed .. seed+count-1``) into ``out``.
 
-    Returns the index entries of the assemblies written or kept.
+    ``extras`` maps a file name to the function writing it for an assembly (e.g.
+    ``{"assembled.obj": write_assembled_obj}``); each is written into every assembly folder
+    that lacks it. Returns the index entries of the assemblies written or kept.
     """
     from assembly_sim.datasets import procedural
 
@@ -83,58 +86,15 @@ def generate_dataset(
             entry = folder.index_entry(asm, asm_id)
         # Extras go after assembly.json, so a kept assembly (an interrupted run, or a rerun
         # that asks for them) gets the ones it lacks.
-        if preview and not (path / "preview.png").exists():
-            asm = asm or folder.load_assembly(path, max_parts)
-            write_preview(asm, path / "preview.png")
-        if obj and not (path / "assembled.obj").exists():
-            asm = asm or folder.load_assembly(path, max_parts)
-            write_assembled_obj(asm, path / "assembled.obj")
+        for name, write in (extras or {}).items():
+            if not (path / name).exists():
+                asm = asm or folder.load_assembly(path, max_parts)
+                write(asm, path / name)
         entries[asm_id] = entry
         if n_done % 100 == 0:  # a crash loses at most the index tail; rerunning rebuilds it
             folder.write_index(out, list(entries.values()))
     folder.write_index(out, list(entries.values()))
     return [entries[f"{c}_{s:06d}"] for c, s in jobs]
-
-
-def convert_dataset(src: str | Path, out: str | Path, progress: bool = True) -> list[dict]:
-    """Copy any readable dataset (e.g. the Manual-PA or IKEA-Manual layout) into the project's layout.
-
-    Assemblies already converted (their ``assembly.json`` exists) are kept, so a rerun resumes.
-    """
-    ds = folder.load_dataset(src)
-    out = Path(out)
-    if out.resolve() == Path(src).resolve():
-        raise UserError("--out must differ from the source dataset", out)
-    if out.exists() and not out.is_dir():
-        raise UserError("exists and is not a folder", out)
-    index = out / folder.INDEX
-    if index.exists():
-        try:
-            origin = json.loads(index.read_text(encoding="utf-8")).get("converted_from")
-        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-            origin = None
-        if origin is None or Path(origin).resolve() != Path(src).resolve():
-            # Rewriting its index would drop the assemblies it lists.
-            raise UserError("already holds another dataset; choose another --out", out)
-    out.mkdir(parents=True, exist_ok=True)
-    entries = []
-    for entry in tqdm(ds.entries, desc="convert", unit="asm", disable=not progress):
-        name = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in entry["id"])
-        done = out / name / folder.ASSEMBLY_JSON
-        if done.exists():
-            try:
-                meta = json.loads(done.read_text(encoding="utf-8"))
-                entries.append(
-                    {"id": meta["id"], "category": meta["category"], "n_parts": meta["n_parts"], "path": name}
-                )
-                continue
-            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
-                pass  # damaged (written by something else): convert it again
-        asm = ds.get(entry["id"])
-        folder.save_assembly(asm, out / name)
-        entries.append(folder.index_entry(asm, name))
-    folder.write_index(out, entries, {"converted_from": str(Path(src).resolve())})
-    return entries
 
 
 def write_assembled_obj(asm: Assembly, path: Path) -> None:
@@ -148,13 +108,6 @@ def write_assembled_obj(asm: Assembly, path: Path) -> None:
         (f"part_{i:02d}_{asm.parts[i].label or 'part'}", bounds[i], bounds[i + 1]) for i in range(asm.n_parts)
     ]
     atomic_io.write_text(path, obj_text(verts, faces, groups))
-
-
-def write_preview(asm: Assembly, path: Path, size: int = 320) -> None:
-    """A PNG line drawing of the assembled shape from view 0, parts tinted by group."""
-    from assembly_sim.manual.preview import render_preview
-
-    render_preview(asm, path, size=size)
 
 
 def summarize(entries: list[dict], templates: dict[str, list[str]] | None = None) -> str:

@@ -22,20 +22,24 @@ import numpy as np
 
 from assembly_sim import pose as P
 from assembly_sim.assembly import Assembly, build_assembly
-from assembly_sim.datasets.folder import Dataset, read_json
+from assembly_sim.datasets.dataset import Dataset, read_json
+from assembly_sim.datasets.ids import check_id, derived_id
 from assembly_sim.errors import UserError
 from assembly_sim.geometry.obj import read_obj
 
 Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
-def _obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+def read_part_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A part's ``(vertices, faces)``; a missing, unreadable or malformed OBJ raises :class:`UserError`."""
     try:
         return read_obj(path)
     except FileNotFoundError:
         raise UserError("file not found", path) from None
     except ValueError as err:
         raise UserError(f"malformed OBJ ({err})", path) from None
+    except OSError as err:  # a folder in its place, no permission
+        raise UserError(f"unreadable OBJ ({err.strerror or err})", path) from None
 
 
 def read_ply_points(path: Path) -> np.ndarray:
@@ -54,7 +58,8 @@ def read_ply_points(path: Path) -> np.ndarray:
     return pts
 
 
-def _build(asm_id: str, category: str, meshes, where: Path, max_parts: int, **kw) -> Assembly:
+def build_checked(asm_id: str, category: str, meshes, where: Path, max_parts: int, **kw) -> Assembly:
+    """:func:`build_assembly`, its complaints (part count, bad meshes) a :class:`UserError` on ``where``."""
     if len(meshes) > max_parts:
         raise UserError(f"{len(meshes)} parts exceed the configured maximum of {max_parts}", where)
     try:
@@ -85,7 +90,7 @@ def load_manualpa_shape(shape_dir: Path, max_parts: int, category: str = "unknow
             ) from None
     meshes, points = [], []
     for p in part_ids:
-        v, f = _obj(shape_dir / "objs_normalized" / f"{p}.obj")
+        v, f = read_part_obj(shape_dir / "objs_normalized" / f"{p}.obj")
         pts = read_ply_points(shape_dir / "point_clouds_normalized" / f"{p}.ply")
         m = (
             np.asarray(meta[p]["part_to_shape_matrix"], dtype=np.float64)
@@ -109,7 +114,7 @@ def load_manualpa_shape(shape_dir: Path, max_parts: int, category: str = "unknow
         seen.update(part_ids[k] for k in members)
         groups.append(members)
     groups.sort(key=lambda g: g[0])
-    return _build(
+    return build_checked(
         shape_dir.name,
         str(meta[part_ids[0]].get("category", category)),
         meshes,
@@ -135,7 +140,7 @@ def load_ikea_entry(root: Path, entry: dict, max_parts: int) -> Assembly:
         raise UserError("no part OBJs", folder)
     meshes = []
     for obj in objs:
-        v, f = _obj(obj)
+        v, f = read_part_obj(obj)
         meshes.append((v @ Y_UP_TO_Z_UP.T, f))
     groups = None
     relation = entry.get("geometric_equivalence_relation")
@@ -153,8 +158,8 @@ def load_ikea_entry(root: Path, entry: dict, max_parts: int) -> Assembly:
     metadata["steps"] = [
         {"parts": s.get("parts"), "connections": s.get("connections")} for s in entry.get("steps", [])
     ]
-    return _build(
-        f"{category}_{name}".lower(),
+    return build_checked(
+        derived_id(category, name),
         category.lower(),
         meshes,
         folder,
@@ -164,29 +169,56 @@ def load_ikea_entry(root: Path, entry: dict, max_parts: int) -> Assembly:
     )
 
 
-def detect(root: Path, max_parts: int):
-    """A read-only Dataset over ``root`` if it is in a known public layout, else None."""
+def _n_objs(folder: Path) -> dict:
+    """``{"n_parts": k}`` counted from a folder's OBJ files (no file is read), or ``{}`` if none."""
+    k = sum(1 for _ in folder.glob("*.obj"))
+    return {"n_parts": k} if k else {}
+
+
+def _name_part(value: object, k: int, what: str, main: Path) -> str:
+    """An IKEA-Manual ``category`` / ``name``: one plain folder name under ``parts/``."""
+    text = str(value)
+    if not text or text in (".", "..") or "/" in text or "\\" in text or "\0" in text:
+        raise UserError(f"entry {k}: {what} {text!r} is not a folder name", main)
+    return text
+
+
+def _ikea_entries(root: Path, main: Path) -> tuple[list, list[dict]]:
+    items = read_json(main)
+    if not isinstance(items, list):
+        raise UserError("expected a list of objects", main)
+    entries, seen = [], {}
+    for k, item in enumerate(items):
+        if not isinstance(item, dict) or "category" not in item or "name" not in item:
+            raise UserError(f"entry {k} lacks 'category' or 'name'", main)
+        category = _name_part(item["category"], k, "category", main)
+        name = _name_part(item["name"], k, "name", main)
+        asm_id = check_id(derived_id(category, name), main, f"entry {k}: assembly id")
+        if asm_id in seen:
+            raise UserError(f"entries {seen[asm_id]} and {k} both give assembly id {asm_id!r}", main)
+        seen[asm_id] = k
+        entries.append(
+            {"id": asm_id, "category": category.lower(), "k": k, **_n_objs(root / "parts" / category / name)}
+        )
+    return items, entries
+
+
+def detect(root: Path, max_parts: int) -> Dataset | None:
+    """A read-only Dataset over ``root`` if it is in a public layout (Manual-PA, IKEA-Manual), else None.
+
+    Only folder listings are read here: each assembly's files are read when it is asked for.
+    """
     data = root / "data"
     if data.is_dir() and any(data.glob("*/meta.json")):
         shapes = sorted(p.parent for p in data.glob("*/meta.json"))
-        entries = [{"id": s.name, "path": str(s.relative_to(root))} for s in shapes]
+        entries = [
+            {"id": check_id(s.name, s), "path": str(s.relative_to(root)), **_n_objs(s / "objs_normalized")}
+            for s in shapes
+        ]
         return Dataset(root, entries, lambda e: load_manualpa_shape(root / e["path"], max_parts), "manual-pa")
     main = root / "main_data.json"
     if main.exists():
-        items = read_json(main)
-        if not isinstance(items, list):
-            raise UserError("expected a list of objects", main)
-        entries = []
-        for k, item in enumerate(items):
-            if not isinstance(item, dict) or "category" not in item or "name" not in item:
-                raise UserError(f"entry {k} lacks 'category' or 'name'", main)
-            entries.append(
-                {
-                    "id": f"{item['category']}_{item['name']}".lower(),
-                    "category": str(item["category"]).lower(),
-                    "k": k,
-                }
-            )
+        items, entries = _ikea_entries(root, main)
         return Dataset(
             root, entries, lambda e: load_ikea_entry(root, items[e["k"]], max_parts), "ikea-manual"
         )

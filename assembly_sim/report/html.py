@@ -148,7 +148,7 @@ th.pred { color: #c0392b; } th.gt { color: #2c7fb8; } td.gt { color: #2c7fb8; }
 
 
 def _resolve_dataset(out: Path, run: dict, dataset: str | Path | None) -> Any:
-    from assembly_sim.datasets.folder import load_dataset
+    from assembly_sim.datasets.opener import load_dataset
 
     if dataset is not None:
         return load_dataset(dataset)

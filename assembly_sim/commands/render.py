@@ -1,0 +1,48 @@
+"""``assembly-sim render``: write a manual into every assembly folder of a dataset.
+
+An assembly whose ``manual.json`` exists is skipped unless ``overwrite``, so an interrupted run
+resumes where it stopped. What a manual folder holds: :mod:`assembly_sim.manual.writing`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tqdm import tqdm
+
+from assembly_sim.datasets.opener import load_dataset
+from assembly_sim.errors import UserError
+from assembly_sim.manual.manual import MANUAL_JSON
+from assembly_sim.manual.writing import manual_subfolder, write_manual
+
+
+def render_dataset(
+    root: str | Path,
+    views: str = "single",
+    multi_part: bool = False,
+    size: int = 224,
+    overwrite: bool = False,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, int]:
+    """Render the manual of every assembly in the dataset at ``root``.
+
+    Returns counts ``{"rendered": ..., "skipped": ...}``. Bad input raises :class:`UserError`.
+    """
+    if views not in ("single", "multi"):
+        raise UserError(f"--views must be 'single' or 'multi', got {views!r}")
+    if size <= 0:
+        raise UserError(f"--size must be positive, got {size}")
+    ds = load_dataset(root)
+    if len(ds) == 0:
+        raise UserError("dataset has no assemblies", root)
+    sub = manual_subfolder(views, multi_part)
+    counts = {"rendered": 0, "skipped": 0}
+    for assembly_id in tqdm(ds.ids, desc=f"render {sub}", unit="assembly", disable=not progress):
+        out = ds.assembly_dir(assembly_id) / sub
+        if not overwrite and (out / MANUAL_JSON).exists():
+            counts["skipped"] += 1
+            continue
+        write_manual(ds.get(assembly_id), out, views, multi_part, size, seed)
+        counts["rendered"] += 1
+    return counts
