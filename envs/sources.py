@@ -72,7 +72,7 @@ class ListSource(AssemblySource):
 
 
 class DatasetSource(AssemblySource):
-    """The assemblies of a dataset folder (:func:`assembly_sim.datasets.folder.load_dataset`)."""
+    """The assemblies of a dataset folder (:func:`assembly_sim.datasets.opener.load_dataset`)."""
 
     def __init__(self, root: str | Path, cache_size: int = 64) -> None:
         super().__init__(cache_size)

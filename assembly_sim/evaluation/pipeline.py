@@ -121,7 +121,7 @@ def run_evaluation(
     """Evaluate every assembly of ``dataset`` that ``source`` predicts; write the output folder.
 
     Args:
-        dataset: a :class:`assembly_sim.datasets.folder.Dataset`.
+        dataset: a :class:`assembly_sim.datasets.dataset.Dataset`.
         source: where the predictions come from (:func:`assembly_sim.evaluation.predictions.open_source`).
         out_dir: output folder (created; resumed when it holds a run with the same fingerprint).
         options: what to compute (physics on/off, settling time, metric mode and threshold;
