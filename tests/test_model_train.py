@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import csv
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 import torch
@@ -129,3 +133,47 @@ def test_torchrun_two_processes(box_data, tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert (tmp_path / "run" / "model.safetensors").exists()
     assert load_state(tmp_path / "run" / "pose" / "state.pt")["epoch"] == 2
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_stops_training_keeps_finished_epochs_and_resume_is_exact(box_data, tmp_path, sig):
+    """A real signal to ``assembly-sim train``: it stops within seconds, keeping every finished
+    epoch, and a resumed run gives the weights of a run that was never interrupted."""
+    long = ["order_train.epochs=400"]  # far more than can finish before the signal
+    # One thread everywhere, as the command's --threads 1: float sums depend on the thread count.
+    kw = dict(cache=tmp_path / "cache", progress=False, overrides=long, threads=1)
+    threads = torch.get_num_threads()
+    try:
+        _signal_then_resume(box_data, tmp_path, sig, long, kw)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _signal_then_resume(box_data, tmp_path, sig, long, kw):
+    run_training("tiny", box_data, tmp_path / "warm", stop_after_epochs=1, **kw)  # builds the cache
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "assembly_sim.cli", "train", "--config", "tiny", "--data", str(box_data),
+           "--out", str(run), "--cache", str(tmp_path / "cache"), "--no-progress", "--threads", "1",
+           "--set", long[0]]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    state = run / "order" / "state.pt"
+    deadline = time.monotonic() + 300
+    while not state.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate()[1][-2000:]
+    proc.send_signal(sig)
+    sent = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    stopped_in = time.monotonic() - sent
+    assert proc.returncode == 130, err[-2000:]
+    assert "interrupted; finished work is kept" in err and "Traceback" not in err
+    assert stopped_in < 5.0, stopped_in
+    done = load_state(state)["epoch"]
+    assert 1 <= done < 400
+    assert not list(run.rglob("*.tmp*"))  # no half-written file left behind
+    resumed = run_training(None, box_data, run, resume=True, stop_after_epochs=1, **kw)
+    assert resumed.stages[Stage.ORDER]["epoch"] == done + 1
+    run_training("tiny", box_data, tmp_path / "ref", stop_after_epochs=done + 1, **kw)
+    a, b = load_state(state), load_state(tmp_path / "ref" / "order" / "state.pt")
+    assert a["epoch"] == b["epoch"] == done + 1 and state_equal(a["model"], b["model"])
+    assert _rows(run / "order" / "log.csv") == _rows(tmp_path / "ref" / "order" / "log.csv")
