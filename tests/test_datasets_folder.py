@@ -82,3 +82,57 @@ def test_part_count_above_maximum(dataset):
     root, asms = dataset
     with pytest.raises(UserError, match="exceed the configured maximum of 4"):
         load_assembly(root / asms[0].id, max_parts=4)
+
+
+@pytest.mark.parametrize(
+    "bad_id, problem",
+    [
+        ("../../x", "path separator"),
+        ("/tmp/x", "path separator"),
+        ("a\\b", "path separator"),
+        ("..", "'..'"),
+        ("", "is empty"),
+        (".hidden", "starts with '.'"),
+        ("a:b", "unsafe in a file name"),
+        ("a\nb", "unsafe in a file name"),
+        (" x", "white space"),
+        (7, "must be strings"),
+    ],
+)
+def test_unsafe_ids_in_the_index_are_one_line_errors(dataset, bad_id, problem):
+    root, asms = dataset
+    entries = [index_entry(asms[0], asms[0].id)]
+    entries[0]["id"] = bad_id
+    write_index(root, entries)
+    with pytest.raises(UserError, match=problem) as err:
+        load_dataset(root)
+    assert str(err.value).startswith(f"{root / 'index.json'}: ") and "\n" not in str(err.value)
+
+
+def test_an_index_id_cannot_make_a_command_write_outside(dataset, tmp_path, capsys):
+    from assembly_sim.cli import main
+
+    root, asms = dataset
+    entries = [index_entry(a, a.id) for a in asms]
+    entries[0]["id"] = "../../x"
+    write_index(root, entries)
+    outside = root.parent.parent / "x"
+    assert not outside.exists()
+    assert main(["render", str(root), "--size", "32", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "index.json: entry 0: assembly id '../../x' contains a path separator" in err
+    assert err.count("\n") == 1
+    assert main(["convert", str(root), "--out", str(tmp_path / "cv"), "--no-progress"]) == 2
+    assert not (tmp_path / "cv").exists() and not any((root / a.id / "manual").exists() for a in asms)
+    assert not outside.exists()
+
+
+def test_an_unsafe_id_inside_assembly_json(dataset):
+    root, asms = dataset
+    meta_path = root / asms[0].id / "assembly.json"
+    meta = json.loads(meta_path.read_text())
+    meta["id"] = "a/b"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(UserError, match="assembly id 'a/b' contains a path separator") as err:
+        load_assembly(root / asms[0].id)
+    assert str(meta_path) in str(err.value)

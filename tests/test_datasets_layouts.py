@@ -123,3 +123,28 @@ def test_convert_bad_source_is_one_line_error(tmp_path, capsys):
     assert main(["convert", str(tmp_path / "missing"), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "dataset folder not found" in err
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", "..", ""])
+def test_ikea_names_that_leave_parts_are_refused(tmp_path, name):
+    (tmp_path / "main_data.json").write_text(json.dumps([{"category": "Chair", "name": name}]))
+    with pytest.raises(UserError, match="is not a folder name") as err:
+        load_dataset(tmp_path)
+    assert str(err.value).startswith(str(tmp_path / "main_data.json"))
+
+
+def test_ikea_ids_are_made_safe_and_entries_count_parts(tmp_path):
+    asm = box_table()
+    write_ikea_fixture(tmp_path, asm, category="Table", name="lack: v2")
+    ds = load_dataset(tmp_path)
+    assert ds.ids == ["table_lack__v2"] and ds.entries[0]["n_parts"] == asm.n_parts
+    assert ds[0].id == "table_lack__v2"
+
+
+def test_manualpa_entries_count_parts_without_reading_them(tmp_path):
+    d = write_manualpa_fixture(tmp_path, box_table())
+    (d / "meta.json").write_text("{broken")
+    ds = load_dataset(tmp_path)  # lists shapes without parsing them
+    assert ds.entries[0]["n_parts"] == 5
+    with pytest.raises(UserError, match="malformed JSON"):
+        ds[0]

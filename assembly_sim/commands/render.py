@@ -36,6 +36,7 @@ def render_dataset(
     ds = load_dataset(root)
     if len(ds) == 0:
         raise UserError("dataset has no assemblies", root)
+    ds.assembly_dir(ds.ids[0])  # a read-only layout is refused before any work starts
     sub = manual_subfolder(views, multi_part)
     counts = {"rendered": 0, "skipped": 0}
     for assembly_id in tqdm(ds.ids, desc=f"render {sub}", unit="assembly", disable=not progress):

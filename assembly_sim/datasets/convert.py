@@ -58,7 +58,8 @@ def _check_out(src: Path, out: Path, up: str | None) -> None:
         # Rewriting its index would drop the assemblies it lists.
         raise UserError("already holds another dataset; choose another --out", out)
     if old_up != up:
-        raise UserError(f"holds a conversion with up axis {old_up or 'unset'}; choose another --out", out)
+        was, now = old_up or "unset", up or "unset"
+        raise UserError(f"holds a conversion with up axis {was}, not {now}; choose another --out", out)
 
 
 def _kept_entry(done: Path, name: str) -> dict | None:
