@@ -100,3 +100,28 @@ def test_no_progress_hides_the_bars_of_generate_and_render(tmp_path, capsys):
     assert main(["generate", "--category", "table", "--count", "3", "--out", out, "--no-progress"]) == 0
     assert main(["render", out, "--size", "64", "--overwrite", "--no-progress"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_render_goes_on_past_a_broken_assembly(tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert main(["generate", "--category", "table", "--count", "2", "--out", str(out), "--no-progress"]) == 0
+    broken = out / "table_000000" / "points.npy"
+    broken.write_bytes(broken.read_bytes()[:100])
+    capsys.readouterr()
+    assert main(["render", str(out), "--size", "48", "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith(f"warning: {broken}: unreadable or truncated .npy")
+    assert captured.err.count("\n") == 1 and "1 rendered, 0 already present" in captured.out
+    assert (out / "table_000001" / "manual" / "manual.json").exists()
+    assert not (out / "table_000000" / "manual").exists()
+
+
+def test_preview_and_obj_extras(tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "ds"
+    assert main(["generate", "--category", "chair", "--count", "1", "--out", str(out), "--preview",
+                 "--no-progress"]) == 0
+    with Image.open(out / "chair_000000" / "preview.png") as img:
+        assert img.size == (320, 320)
+    assert not (out / "chair_000000" / "assembled.obj").exists()

@@ -1,11 +1,13 @@
 """``assembly-sim render``: write a manual into every assembly folder of a dataset.
 
 An assembly whose ``manual.json`` exists is skipped unless ``overwrite``, so an interrupted run
-resumes where it stopped. What a manual folder holds: :mod:`assembly_sim.manual.writing`.
+resumes where it stopped. An assembly that cannot be read is named in a warning and left out; the
+others are rendered. What a manual folder holds: :mod:`assembly_sim.manual.writing`.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from tqdm import tqdm
@@ -27,7 +29,8 @@ def render_dataset(
 ) -> dict[str, int]:
     """Render the manual of every assembly in the dataset at ``root``.
 
-    Returns counts ``{"rendered": ..., "skipped": ...}``. Bad input raises :class:`UserError`.
+    Returns counts ``{"rendered": ..., "skipped": ..., "failed": ...}`` (skipped: already there;
+    failed: unreadable, each named on stderr). Bad arguments or dataset raise :class:`UserError`.
     """
     if views not in ("single", "multi"):
         raise UserError(f"--views must be 'single' or 'multi', got {views!r}")
@@ -38,12 +41,18 @@ def render_dataset(
         raise UserError("dataset has no assemblies", root)
     ds.assembly_dir(ds.ids[0])  # a read-only layout is refused before any work starts
     sub = manual_subfolder(views, multi_part)
-    counts = {"rendered": 0, "skipped": 0}
+    counts = {"rendered": 0, "skipped": 0, "failed": 0}
     for assembly_id in tqdm(ds.ids, desc=f"render {sub}", unit="assembly", disable=not progress):
         out = ds.assembly_dir(assembly_id) / sub
         if not overwrite and (out / MANUAL_JSON).exists():
             counts["skipped"] += 1
             continue
-        write_manual(ds.get(assembly_id), out, views, multi_part, size, seed)
+        try:
+            asm = ds.get(assembly_id)
+        except UserError as err:
+            tqdm.write(f"warning: {err}; no manual rendered", file=sys.stderr)
+            counts["failed"] += 1
+            continue
+        write_manual(asm, out, views, multi_part, size, seed)
         counts["rendered"] += 1
     return counts
