@@ -3,10 +3,11 @@
 - :class:`OracleAgent`: places every part at its ground-truth pose, in the manual's order (an
   upper bound; it reads the env's ground truth).
 - :class:`RandomAgent`: uniformly random actions (a lower bound).
-- :class:`ManualPAAgent`: places parts at a predictions dict's poses, in its predicted order;
-  the dict is the project's predictions contract
-  ``{"<id>": {"order": [...], "poses": [[tx, ty, tz, qw, qx, qy, qz], ...]}}``, so the agent
-  needs no torch (the CLI produces the dict with the model when no file is given).
+- :class:`ManualPAAgent`: places parts at predicted poses, in the predicted order: the
+  predictions file's content (:func:`assembly_sim.predictions_file.read_predictions`), or the
+  model's predictions (:func:`model.predict.predict_assemblies`), or a dict of raw entries
+  ``{"<id>": {"order": [...], "poses": [[tx, ty, tz, qw, qx, qy, qz], ...]}}`` held to the
+  file's rule; the agent needs no torch.
 
 An agent is called as ``agent.reset(env, obs, info)`` at the start of an episode, then
 ``agent.act(obs)`` every step; ``env`` is the unwrapped env.
@@ -19,7 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from assembly_sim import pose as P
+from assembly_sim.predictions_file import Prediction, check_fits, parse_entry
 from envs.action import pose_to_action
 from envs.base import SequentialAssemblyEnv
 
@@ -83,16 +84,16 @@ class RandomAgent:
 
 
 class ManualPAAgent(_PoseAgent):
-    """Poses and order from a predictions dict (see the module docstring).
+    """Poses and order from predictions by assembly id (see the module docstring).
 
     Predicted translations outside the action's workspace are clipped to it. Without an
-    ``"order"`` entry the parts are placed in index order (the order env only: the order-given
-    env dictates the order itself).
+    ``order`` the parts are placed in index order (the order env only: the order-given env
+    dictates the order itself).
     """
 
-    def __init__(self, predictions: Mapping[str, Any]) -> None:
+    def __init__(self, predictions: Mapping[str, Prediction | Mapping[str, Any]]) -> None:
         if not isinstance(predictions, Mapping):
-            raise ValueError("predictions must be a JSON object keyed by assembly id")
+            raise ValueError("predictions must be a mapping keyed by assembly id")
         self.predictions = predictions
 
     def reset(self, env: SequentialAssemblyEnv, obs: dict, info: dict) -> None:
@@ -100,40 +101,26 @@ class ManualPAAgent(_PoseAgent):
         asm = env.assembly
         if asm.id not in self.predictions:
             raise KeyError(f"no prediction for assembly {asm.id!r}")
-        self._poses, self._order = parse_prediction(self.predictions[asm.id], asm.n_parts, asm.id)
+        self._poses, self._order = resolve_prediction(self.predictions[asm.id], asm.n_parts, asm.id)
 
     def act(self, obs: dict) -> np.ndarray:
         return self._action(obs)
 
 
-def parse_prediction(entry: Any, n_parts: int, assembly_id: str = "") -> tuple[np.ndarray, list[int]]:
-    """Validated ``(poses (N, 7) unit quaternions, order)`` from one predictions entry.
+def resolve_prediction(
+    entry: Prediction | Mapping[str, Any], n_parts: int, assembly_id: str, source: str | None = None
+) -> tuple[np.ndarray, list[int]]:
+    """``(poses (N, 7), placement order)`` of one prediction, held to the predictions file's rule
+    (:func:`assembly_sim.predictions_file.parse_entry` for a raw entry, then
+    :func:`~assembly_sim.predictions_file.check_fits`); no order means index order.
 
     Raises:
-        ValueError: naming the assembly and what is wrong.
+        UserError: naming ``source`` (when given), the assembly and what is wrong.
     """
-    where = f"prediction for {assembly_id!r}"
-    if not isinstance(entry, Mapping) or "poses" not in entry:
-        raise ValueError(f"{where}: expected an object with 'poses'")
-    try:
-        poses = np.asarray(entry["poses"], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: poses are not a list of numbers") from None
-    if poses.ndim != 2 or poses.shape != (n_parts, 7) or not np.all(np.isfinite(poses)):
-        raise ValueError(f"{where}: poses must be {n_parts} finite [tx, ty, tz, qw, qx, qy, qz] rows")
-    if np.any(np.linalg.norm(poses[:, 3:], axis=1) < 1e-6):
-        raise ValueError(f"{where}: a quaternion has zero norm")
-    poses = np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
-    order = entry.get("order")
-    if order is None:
-        order = list(range(n_parts))
-    try:
-        order = [int(i) for i in order]
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: order must be a list of part indices") from None
-    if sorted(order) != list(range(n_parts)):
-        raise ValueError(f"{where}: order must be a permutation of 0..{n_parts - 1}")
-    return poses, order
+    pred = entry if isinstance(entry, Prediction) else parse_entry(assembly_id, entry, source)[0]
+    check_fits(assembly_id, pred, n_parts, source)
+    order = list(range(n_parts)) if pred.order is None else [int(i) for i in pred.order]
+    return np.asarray(pred.poses, dtype=np.float64), order
 
 
 def make_agent(name: str, predictions: Mapping[str, Any] | None = None, seed: int = 0) -> Agent:
@@ -190,6 +177,6 @@ __all__ = [
     "OracleAgent",
     "RandomAgent",
     "make_agent",
-    "parse_prediction",
+    "resolve_prediction",
     "run_episode",
 ]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -19,10 +19,13 @@ import envs
 from envs.agents import make_agent, run_episode
 from envs.recording import episode_gif
 
+if TYPE_CHECKING:
+    from assembly_sim.predictions_file import Prediction
+
 
 def rollout(
     agent: str,
-    predictions: Mapping[str, Any] | None = None,
+    predictions: Mapping[str, Prediction] | None = None,
     category: str = "chair",
     dataset: str | None = None,
     episodes: int = 5,
@@ -40,7 +43,8 @@ def rollout(
 
     Args:
         agent: ``"oracle"``, ``"random"`` or ``"manual-pa"`` (needs ``predictions``).
-        predictions: the predictions dict (``{"<id>": {"order", "poses"}}``) for ``manual-pa``.
+        predictions: the predictions by assembly id, for ``manual-pa`` (:func:`load_predictions`,
+            :func:`predict_with_model`, or raw entries held to the file's rule).
         category, dataset: the furniture source (a dataset folder takes precedence).
         choose_order: use ``ManualAssemblyOrder-v0`` (the agent picks the parts' order).
         gif: write the first episode as an animated GIF there.
@@ -99,15 +103,11 @@ def _check_predictions(
     source: Any, pick: list[dict], predictions: Mapping[str, Any], path: str | Path | None
 ) -> None:
     """Raise :class:`UserError` (naming ``path``) when a chosen prediction does not fit its assembly."""
-    from assembly_sim.errors import UserError
-    from envs.agents import parse_prediction
+    from envs.agents import resolve_prediction
 
     for asm_id in dict.fromkeys(o["assembly_id"] for o in pick):
         n = source[source.index_of(asm_id)].n_parts
-        try:
-            parse_prediction(predictions[asm_id], n, asm_id)
-        except ValueError as err:
-            raise UserError(str(err), path) from None
+        resolve_prediction(predictions[asm_id], n, asm_id, None if path is None else str(path))
 
 
 def _record(result: dict[str, Any]) -> dict[str, Any]:
@@ -188,36 +188,26 @@ def check_source(category: str, dataset: str | None) -> None:
         raise UserError(f"unknown category {category!r}; expected one of {', '.join(CATEGORIES)} or all")
 
 
-def load_predictions(path: str | Path) -> dict[str, Any]:
-    """A predictions file as the agent's dict, validated like ``assembly-sim evaluate`` does."""
-    from assembly_sim.evaluation.predictions import FileSource
+def load_predictions(path: str | Path) -> dict[str, Prediction]:
+    """A predictions file, read and validated by the file's one reader (as ``evaluate`` reads it)."""
+    from assembly_sim.predictions_file import read_predictions
 
-    source = FileSource(path)
-    return {
-        key: {"poses": pred.poses.tolist(), **({"order": list(pred.order)} if pred.order is not None else {})}
-        for key, pred in source.predictions.items()
-    }
+    return read_predictions(path).predictions
 
 
 def predict_with_model(
     dataset: str | Path, checkpoint: str | Path | None, progress: bool = True
-) -> dict[str, Any]:
-    """Run the Manual-PA model on a dataset folder (manuals rendered) and return its predictions dict.
+) -> dict[str, Prediction]:
+    """Run the Manual-PA model on a dataset folder (manuals rendered): its predictions by id.
 
     The model package (torch) is imported only here.
     """
-    import json
-    import tempfile
-
     from assembly_sim.errors import UserError
 
     if checkpoint is None:
         raise UserError("--agent manual-pa without --predictions needs --checkpoint (a trained model)")
     try:
-        from model.predict import predict_dataset
+        from model.predict import predict_assemblies
     except ImportError as err:
         raise UserError(f"the model package is not available ({err})") from None
-    with tempfile.TemporaryDirectory(prefix="assembly-sim-rollout-") as tmp:
-        out = Path(tmp) / "predictions.json"
-        predict_dataset(dataset, checkpoint, out, progress=progress)
-        return json.loads(out.read_text(encoding="utf-8"))
+    return predict_assemblies(dataset, checkpoint, progress=progress)[0]

@@ -1,7 +1,9 @@
-"""Inference: predicted orders and poses for a dataset, written as the project's predictions file.
+"""Inference: predicted orders and poses for a dataset, as the project's predictions file.
 
-``{"<id>": {"order": [part indices in placement sequence], "poses": [[tx,ty,tz,qw,qx,qy,qz], ...]}}``
-with poses in the dataset's part order, world frame (``order`` is omitted with ``--order none``).
+:func:`predict_assemblies` returns them as :class:`~assembly_sim.predictions_file.Prediction`
+objects (poses in the dataset's part order, world frame, unit quaternions with ``w >= 0``; no
+``order`` with ``--order none``); :func:`predict_dataset` writes them with the file's one writer,
+:func:`assembly_sim.predictions_file.write_predictions`.
 
 Order modes: ``predicted`` (the order model's Hungarian assignment feeds the positional
 encodings; the output order is the parts sorted by assigned step), ``gt`` (the manual's own
@@ -19,9 +21,9 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from assembly_sim import atomic_io
 from assembly_sim import pose as P
 from assembly_sim.errors import UserError
+from assembly_sim.predictions_file import Prediction, write_predictions
 from model.config import RunConfig
 from model.data import Batch, collate, encoder_points, make_sample, manual_folder_name, render_hint
 from model.order import OrderModel, order_from_steps, predict_steps
@@ -90,11 +92,10 @@ def infer_batch(
     return steps_list, poses
 
 
-def poses_to_list(poses: np.ndarray) -> list[list[float]]:
-    """``(N, 7)`` poses as JSON-ready lists with unit, w >= 0 quaternions."""
+def unit_poses(poses: np.ndarray) -> np.ndarray:
+    """``(N, 7)`` float64 poses with unit, w >= 0 quaternions (what the file holds)."""
     poses = np.asarray(poses, dtype=np.float64)
-    out = np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
-    return [[float(v) for v in row] for row in out]
+    return np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
 
 
 def predict_dataset(
@@ -109,8 +110,29 @@ def predict_dataset(
 ) -> dict[str, Any]:
     """Predict every assembly of the dataset at ``data`` and write the predictions file ``out``.
 
-    Returns a summary: counts and latency per assembly in milliseconds (model only: order
-    model, Hungarian matching and pose model; reading the inputs is timed apart).
+    Returns the summary of :func:`predict_assemblies`.
+    """
+    predictions, summary = predict_assemblies(
+        data, checkpoint, order, conditioning, device, progress, threads
+    )
+    write_predictions(out, predictions)
+    return summary
+
+
+def predict_assemblies(
+    data: str | Path,
+    checkpoint: str | Path,
+    order: str | None = None,
+    conditioning: str | None = None,
+    device: str | None = None,
+    progress: bool = True,
+    threads: int | None = None,
+) -> tuple[dict[str, Prediction], dict[str, Any]]:
+    """Predict every assembly of the dataset at ``data``.
+
+    Returns the predictions by assembly id and a summary: counts and latency per assembly in
+    milliseconds (model only: order model, Hungarian matching and pose model; reading the
+    inputs is timed apart).
     """
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.manual import Manual
@@ -134,7 +156,7 @@ def predict_dataset(
                 f"assembly {entry['id']} has {n} parts, more than the model's maximum {cfg.model.max_parts}",
                 data,
             )
-    predictions: dict[str, Any] = {}
+    predictions: dict[str, Prediction] = {}
     latencies, io_times = [], []
     bar = tqdm(ds.ids, desc="predict", unit="asm", disable=not progress)
     for assembly_id in bar:
@@ -152,15 +174,13 @@ def predict_dataset(
         t2 = time.perf_counter()
         io_times.append(t1 - t0)
         latencies.append(t2 - t1)
-        entry: dict[str, Any] = {}
-        if steps is not None:
-            entry["order"] = order_from_steps(steps[0])
-        entry["poses"] = poses_to_list(poses[0, : asm.n_parts].cpu().numpy())
-        predictions[asm.id] = entry
+        predictions[asm.id] = Prediction(
+            unit_poses(poses[0, : asm.n_parts].cpu().numpy()),
+            None if steps is None else order_from_steps(steps[0]),
+        )
         bar.set_postfix(ms=f"{1e3 * latencies[-1]:.0f}")
-    atomic_io.write_json(out, predictions)
     lat = np.asarray(latencies) * 1e3
-    return {
+    return predictions, {
         "assemblies": len(predictions),
         "order": order,
         "conditioning": cfg.model.conditioning,

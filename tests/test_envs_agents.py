@@ -12,7 +12,9 @@ from PIL import Image
 import envs
 from assembly_sim.cli import main
 from assembly_sim.datasets.procedural import CATEGORIES, generate
-from envs.agents import ManualPAAgent, OracleAgent, RandomAgent, make_agent, parse_prediction, run_episode
+from assembly_sim.errors import UserError
+from assembly_sim.predictions_file import Prediction
+from envs.agents import ManualPAAgent, OracleAgent, RandomAgent, make_agent, resolve_prediction, run_episode
 from envs.recording import episode_gif
 from tests.common import box_table
 
@@ -76,15 +78,20 @@ def test_manual_pa_agent_follows_the_predictions(furniture):
         run_episode(env, ManualPAAgent({}), seed=0)
 
 
-def test_parse_prediction_rejects_bad_entries():
-    with pytest.raises(ValueError, match="poses must be 2"):
-        parse_prediction({"poses": [[0, 0, 0, 1, 0, 0, 0]]}, 2)
-    with pytest.raises(ValueError, match="permutation"):
-        parse_prediction({"poses": [[0, 0, 0, 1, 0, 0, 0]] * 2, "order": [0, 0]}, 2)
-    with pytest.raises(ValueError, match="zero norm"):
-        parse_prediction({"poses": [[0, 0, 0, 0, 0, 0, 0]]}, 1)
-    poses, order = parse_prediction({"poses": [[0, 0, 0, 2, 0, 0, 0]]}, 1)
+def test_predictions_are_held_to_the_predictions_file_rule():
+    with pytest.raises(UserError, match="1 poses but the assembly has 2 parts"):
+        resolve_prediction({"poses": [[0, 0, 0, 1, 0, 0, 0]]}, 2, "a")
+    with pytest.raises(UserError, match="permutation"):
+        resolve_prediction({"poses": [[0, 0, 0, 1, 0, 0, 0]] * 2, "order": [0, 0]}, 2, "a")
+    # The same quaternion rule as evaluate's: renormalised within 1e-3 of unit, refused beyond.
+    for q0 in (0.0, 2.0):
+        with pytest.raises(UserError, match="not unit") as info:
+            resolve_prediction({"poses": [[0, 0, 0, q0, 0, 0, 0]]}, 1, "a", source="p.json")
+        assert str(info.value).startswith("p.json: assembly 'a'")
+    poses, order = resolve_prediction({"poses": [[0, 0, 0, 1.0005, 0, 0, 0]]}, 1, "a")
     assert poses[0, 3] == 1.0 and order == [0]
+    poses, order = resolve_prediction(Prediction(np.array([[0, 0, 0, 1.0, 0, 0, 0]]), [0]), 1, "a")
+    assert order == [0]
     with pytest.raises(ValueError, match="unknown agent"):
         make_agent("clever")
 

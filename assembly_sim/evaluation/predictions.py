@@ -1,23 +1,15 @@
 """Where predicted poses come from: a predictions file, the ground truth, or noisy ground truth.
 
-Predictions file (DESIGN "File contracts"): one JSON object keyed by assembly id::
+Predictions file (DESIGN "File contracts"): read and validated by
+:func:`assembly_sim.predictions_file.read_predictions` (its rules are listed there). Against the
+dataset, :class:`FileSource` adds:
 
-    {"<id>": {"order": [part indices in placement sequence], "poses": [[tx, ty, tz, qw, qx, qy, qz], ...]}}
-
-poses in the dataset's part order and world frame; ``order`` may be omitted or null (KT is then not
-reported). Other keys of an entry are ignored. Validation policy (every problem is a one-line
-:class:`UserError` naming the file):
-
-- malformed JSON, a top level that is not an object, an entry without ``poses``: error;
 - an id that is not in the dataset: error (a typo must not silently shrink the evaluation);
 - a dataset id without a prediction: skipped with a warning; the count is reported;
-- the wrong number of poses, a pose that is not 7 numbers, NaN or infinity: error;
-- a translation beyond 1e6 (the shape's diagonal is 1): error; squared distances of such poses
-  overflow, and a metric that cannot be computed would silently drop out of the means;
-- a quaternion whose norm is off by more than 1e-3: error. Within 1e-3 it is renormalised
-  (float32 round-off and printing to few digits are normal); a warning counts those off by more
-  than 1e-6;
-- an ``order`` that is not a permutation of the part indices: error.
+- the wrong number of poses, or an ``order`` that is not a permutation of the part indices:
+  error up front where the dataset's index gives the part count; otherwise (read-only layouts,
+  whose part counts are known only once an assembly is loaded) when that assembly is evaluated,
+  so the error costs that assembly, not the run, and no assembly is loaded twice.
 
 Sources other than a file:
 
@@ -33,39 +25,30 @@ Sources other than a file:
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import sys
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from assembly_sim import atomic_io
 from assembly_sim import pose as P
 from assembly_sim.assembly import Assembly
 from assembly_sim.errors import UserError
+from assembly_sim.predictions_file import Prediction, check_fits, read_predictions, write_predictions
 
-UNIT_TOLERANCE = 1e-3
-SILENT_TOLERANCE = 1e-6
-MAX_TRANSLATION = 1e6
-
-
-@dataclass
-class Prediction:
-    """One assembly's prediction.
-
-    Attributes:
-        poses: ``(N, 7)`` unit-quaternion poses in the dataset's part order.
-        order: predicted placement sequence, or None.
-    """
-
-    poses: np.ndarray
-    order: list[int] | None = None
+__all__ = [
+    "FileSource",
+    "GroundTruthSource",
+    "NoisySource",
+    "Prediction",
+    "PredictionSource",
+    "noisy_poses",
+    "open_source",
+    "write_predictions",
+]
 
 
 def _warn(message: str) -> None:
@@ -151,89 +134,12 @@ class FileSource(PredictionSource):
     """Predictions read from a JSON file (validated on load; see the module docstring)."""
 
     def __init__(self, path: str | Path, warn: Callable[[str], None] = _warn) -> None:
-        self.path = Path(path)
+        file = read_predictions(path, warn)
+        self.path = file.path
         self.spec = str(self.path)
-        try:
-            raw_bytes = self.path.read_bytes()
-        except FileNotFoundError:
-            raise UserError("predictions file not found", self.path) from None
-        except IsADirectoryError:
-            raise UserError("predictions path is a folder, expected a JSON file", self.path) from None
-        self._sha256 = hashlib.sha256(raw_bytes).hexdigest()
-        try:
-            raw = json.loads(raw_bytes.decode("utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise UserError(f"malformed JSON ({err})", self.path) from None
-        if not isinstance(raw, dict):
-            raise UserError("expected a JSON object keyed by assembly id", self.path)
-        if not raw:
-            raise UserError("no predictions in file", self.path)
-        self.predictions: dict[str, Prediction] = {}
-        renormalised = 0
-        for key, entry in raw.items():
-            pred, fixed = self._parse_entry(key, entry)
-            self.predictions[key] = pred
-            renormalised += fixed
-        if renormalised:
-            warn(
-                f"{self.path}: renormalised {renormalised} quaternion(s) whose norm was off by "
-                f"more than {SILENT_TOLERANCE:g} (up to {UNIT_TOLERANCE:g})"
-            )
+        self._sha256 = file.sha256
+        self.predictions = file.predictions
         self._warn = warn
-
-    def _parse_entry(self, key: str, entry: Any) -> tuple[Prediction, int]:
-        where = f"assembly {key!r}"
-        if not isinstance(entry, dict) or "poses" not in entry:
-            raise UserError(f"{where}: expected an object with 'poses'", self.path)
-        raw_poses = entry["poses"]
-        if not isinstance(raw_poses, list) or not raw_poses:
-            raise UserError(f"{where}: 'poses' must be a non-empty list of 7-number lists", self.path)
-        for k, p in enumerate(raw_poses):
-            if (
-                not isinstance(p, list)
-                or len(p) != 7
-                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in p)
-            ):
-                raise UserError(f"{where}: pose {k} must be 7 numbers [tx,ty,tz,qw,qx,qy,qz]", self.path)
-        poses = np.asarray(raw_poses, dtype=np.float64)
-        bad = np.flatnonzero(~np.all(np.isfinite(poses), axis=1))
-        if bad.size:
-            raise UserError(f"{where}: pose of part {int(bad[0])} contains NaN or infinity", self.path)
-        far = np.flatnonzero(np.any(np.abs(poses[:, :3]) > MAX_TRANSLATION, axis=1))
-        if far.size:
-            raise UserError(
-                f"{where}: translation of part {int(far[0])} is beyond {MAX_TRANSLATION:g} "
-                "(the shape's diagonal is 1)",
-                self.path,
-            )
-        norms = np.linalg.norm(poses[:, 3:], axis=1)
-        off = np.abs(norms - 1.0)
-        if np.any(off > UNIT_TOLERANCE):
-            k = int(np.argmax(off))
-            raise UserError(
-                f"{where}: quaternion of part {k} is not unit (norm {norms[k]:.6g}; "
-                f"tolerance {UNIT_TOLERANCE:g})",
-                self.path,
-            )
-        poses[:, 3:] /= norms[:, None]
-        order = entry.get("order")
-        if order is not None:
-            # Whether it is a permutation of the right length is checked against the dataset,
-            # after the part count, so a wrong count is reported as such.
-            if not isinstance(order, list) or not all(
-                isinstance(v, int) and not isinstance(v, bool) for v in order
-            ):
-                raise UserError(f"{where}: 'order' must be a list of part indices", self.path)
-            order = [int(v) for v in order]
-        return Prediction(poses, order), int(np.sum(off > SILENT_TOLERANCE))
-
-    def _check_size(self, key: str, pred: Prediction, n: int) -> None:
-        if len(pred.poses) != n:
-            raise UserError(
-                f"assembly {key!r}: {len(pred.poses)} poses but the assembly has {n} parts", self.path
-            )
-        if pred.order is not None and sorted(pred.order) != list(range(n)):
-            raise UserError(f"assembly {key!r}: 'order' must be a permutation of 0..{n - 1}", self.path)
 
     @property
     def fingerprint(self) -> str:
@@ -243,7 +149,9 @@ class FileSource(PredictionSource):
         return set(self.predictions)
 
     def check(self, dataset: Any) -> list[str]:
-        """Error on ids absent from the dataset or a wrong part count; return the skipped ids."""
+        """Error on ids absent from the dataset or a wrong part count the index shows; return
+        the skipped ids. Loads no assembly: those the index gives no count for are checked by
+        :meth:`predict`."""
         known = set(dataset.ids)
         unknown = [k for k in self.predictions if k not in known]
         if unknown:
@@ -251,10 +159,8 @@ class FileSource(PredictionSource):
             raise UserError(f"assembly {unknown[0]!r} is not in the dataset{more}", self.path)
         counts = {e["id"]: e.get("n_parts") for e in dataset.entries}
         for key, pred in self.predictions.items():
-            n = counts.get(key)
-            if n is None:
-                n = dataset.get(key).n_parts
-            self._check_size(key, pred, int(n))
+            if counts.get(key) is not None:
+                check_fits(key, pred, int(counts[key]), self.path)
         skipped = [k for k in dataset.ids if k not in self.predictions]
         if skipped:
             self._warn(
@@ -266,7 +172,7 @@ class FileSource(PredictionSource):
     def predict(self, assembly: Assembly) -> Prediction | None:
         pred = self.predictions.get(assembly.id)
         if pred is not None:
-            self._check_size(assembly.id, pred, assembly.n_parts)
+            check_fits(assembly.id, pred, assembly.n_parts, self.path)
         return pred
 
 
@@ -282,15 +188,3 @@ def open_source(spec: str, seed: int = 0, warn: Callable[[str], None] = _warn) -
             raise UserError(f"--predictions {spec!r}: expected noisy:SIGMA with SIGMA a number") from None
         return NoisySource(sigma, seed)
     return FileSource(spec, warn=warn)
-
-
-def write_predictions(path: str | Path, predictions: dict[str, Prediction]) -> Path:
-    """Atomically write predictions in the file-contract format (``order`` omitted when None)."""
-    out: dict[str, Any] = {}
-    for key, pred in predictions.items():
-        entry: dict[str, Any] = {}
-        if pred.order is not None:
-            entry["order"] = [int(v) for v in pred.order]
-        entry["poses"] = np.asarray(pred.poses, dtype=np.float64).tolist()
-        out[key] = entry
-    return atomic_io.write_json(path, out, indent=None)
