@@ -196,7 +196,11 @@ def test_part_mesh_that_is_a_folder_is_one_line_error(data, capsys):
     obj = data / "stack2" / "parts" / "01.obj"
     obj.unlink()
     obj.mkdir()
-    assert_one_line_error(*run(capsys, "render", data, "--overwrite"), str(obj), "unreadable OBJ")
+    rc, lines = run(capsys, "render", data, "--overwrite")
+    # render goes on past the broken assembly, names it in one warning line, and exits 2 at the end.
+    assert rc == 2 and len(lines) == 1, lines
+    assert lines[0].startswith(f"warning: {obj}: unreadable OBJ") and "Traceback" not in lines[0]
+    assert (data / "stack3" / "manual" / "manual.json").exists()
 
 
 @pytest.mark.parametrize("command", ["render", "evaluate", "decompose", "rollout", "predict"])
