@@ -1,35 +1,28 @@
-"""The sequential-assembly base env: one furniture per episode, one part placed per step.
+"""The sequential-assembly base env: the Gymnasium API (spaces, reset, step, render).
 
-Built in the ManiSkill style: the expensive per-furniture work (manual diagrams, padded point
-clouds, k-d trees; collision hulls on the first physics step) happens once in
-:meth:`SequentialAssemblyEnv._load_scene` and is cached across episodes;
-:meth:`_initialize_episode` only clears the placement state, and
-:meth:`evaluate` produces the per-step figures that feed ``info`` and the reward. Subclasses
-choose which part an action places (:meth:`_select_part`) and what the observation holds
-(:meth:`_observation_spaces` / :meth:`_get_obs`).
-
-Geometry (group-aware, decided here): when a part is placed it *claims* the ground-truth slot of
-its equivalence group, among the slots no earlier placement has claimed, that looks closest by
-the matching cost ``CD(T X_i, T_j X_j)`` of :mod:`assembly_sim.metrics` (a fast estimate, see
-:mod:`envs.matching`); the step's part CD is the exact ``CD(T X_j, T_j X_j)`` against that slot.
-The episode's PA/SR at the end use the official Hungarian matching over the whole assembly on
-exact distances (so they equal :func:`assembly_sim.metrics.assembly_metrics`), computing only
-the distances the assignment needs.
+One furniture per episode, one part placed per step. The pieces it composes:
+:mod:`envs.scene` (the per-furniture data, built once in :meth:`SequentialAssemblyEnv._load_scene`
+and cached across episodes), :mod:`envs.scoring` (the group-aware geometry of each placement and
+of the finished episode), :mod:`envs.physics_check` (interpenetration and settling after each
+placement) and :mod:`envs.reward` (the reward's named terms). :meth:`_initialize_episode` only
+clears the placement state, and :meth:`evaluate` produces the per-step figures that feed ``info``
+and the reward. Subclasses choose which part an action places (:meth:`_select_part`) and what the
+observation holds (:meth:`_observation_spaces` / :meth:`_get_obs`).
 
 Physics: placed parts stay where the agent put them (each step's check rebuilds the partial
 assembly from the commanded poses, which is deterministic; settled poses are reported, not
 fed back). Penalties count only what the ground truth does not do itself: a pair that
 interpenetrates while the matched ground-truth slots do not, and a part displaced while the same
 ground-truth slots, settled alone, stay put (a manual's order can leave a part unsupported for a
-step).
+step). The physics check reads what the env hands it and returns its figures; only the env
+writes its own state.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -37,44 +30,23 @@ from gymnasium import spaces
 
 from assembly_sim import pose as P
 from assembly_sim.assembly import MAX_PARTS, Assembly
-from assembly_sim.geometry import sampling
-from assembly_sim.metrics import PA_THRESHOLD, matched_kendall_tau
+from assembly_sim.metrics import PA_THRESHOLD
 from envs import action as A
-from envs.matching import PartClouds, lazy_assignment
+from envs import reward as R
 from envs.rendering import SceneRenderer
+from envs.scene import Scene, build_scene
+from envs.scoring import SlotScoring
 from envs.sources import AssemblySource, DatasetSource, ListSource, ProceduralSource
 
-REWARD_MODES = ("dense", "sparse")
-# Dense reward: -min(CD / CD_SCALE, 1) + CORRECT_BONUS * [CD <= 0.01]
-#               - PENETRATION_PENALTY * min(new interpenetrating pairs, 2)
-#               - DISPLACEMENT_PENALTY * (newly displaced parts / placed parts).
-CD_SCALE = 0.1
-CORRECT_BONUS = 1.0
-PENETRATION_PENALTY = 0.5
-DISPLACEMENT_PENALTY = 1.0
-MATCH_CLAMP = 1.0
+if TYPE_CHECKING:
+    from envs.physics_check import ScenePhysics
+
+REWARD_MODES = R.REWARD_MODES
 SCENE_CACHE = 32
 
 _CORRECT_RGB = (0.35, 0.7, 0.4)
 _WRONG_RGB = (0.9, 0.45, 0.25)
 _LAST_RGB = (0.3, 0.55, 0.95)
-
-
-@dataclass
-class Scene:
-    """Everything about one furniture that episodes reuse (built once, cached by source index)."""
-
-    index: int
-    assembly: Assembly
-    images: np.ndarray  # (S, H, W) uint8 step diagrams
-    diffs: np.ndarray  # (S, H, W) uint8 difference images
-    obs_points: np.ndarray  # (M, K, 3) float32 canonical points, zero-padded
-    mask: np.ndarray  # (M,) float32, 1 for real parts
-    clouds: PartClouds  # canonical clouds with k-d trees and bound subsets
-    gt_matrices: np.ndarray  # (N, 4, 4) ground-truth transforms
-    group_of: np.ndarray  # (N,) group index per part
-    physics: Any = None  # envs.physics_check.ScenePhysics, built on first physics step
-    extra: dict = field(default_factory=dict)
 
 
 class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
@@ -98,6 +70,10 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         settle_seconds: float = 0.25,
         render_mode: str | None = None,
         render_size: int = 256,
+        distance_cost_weight: float = 1.0,
+        correct_reward_weight: float = 1.0,
+        penetration_cost_weight: float = 0.5,
+        displacement_cost_weight: float = 1.0,
     ) -> None:
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
@@ -111,6 +87,9 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         self.image_size = int(image_size)
         self.n_points = int(n_points)
         self.reward_mode = reward_mode
+        self.reward_weights = R.RewardWeights(
+            distance_cost_weight, correct_reward_weight, penetration_cost_weight, displacement_cost_weight
+        )
         self.physics = bool(physics)
         self.settle_seconds = float(settle_seconds)
         self.render_mode = render_mode
@@ -180,31 +159,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         if n > self.max_parts:
             raise ValueError(f"assembly {asm.id} has {n} parts, more than max_parts={self.max_parts}")
         images, diffs = self._render_manual(asm)
-        obs_points = np.zeros((self.max_parts, self.n_points, 3), np.float32)
-        subsets: dict[int, np.ndarray] = {}
-        for i, part in enumerate(asm.parts):
-            pts = np.asarray(part.points, dtype=np.float64)
-            # Equivalent parts share one points array: one subset serves the group.
-            key = id(part.points)
-            if key not in subsets:
-                subsets[key] = sampling.farthest_point_sampling(pts, self.n_points)
-            chosen = pts[subsets[key]]
-            if len(chosen) < self.n_points:  # fewer points than asked: repeat them cyclically
-                chosen = chosen[np.arange(self.n_points) % len(chosen)]
-            obs_points[i] = np.clip(chosen, -1.0, 1.0)
-        mask = np.zeros(self.max_parts, np.float32)
-        mask[:n] = 1.0
-        scene = Scene(
-            index=index,
-            assembly=asm,
-            images=images,
-            diffs=diffs,
-            obs_points=obs_points,
-            mask=mask,
-            clouds=PartClouds([p.points for p in asm.parts]),
-            gt_matrices=P.pose_to_matrix(asm.poses),
-            group_of=asm.group_ids,
-        )
+        scene = build_scene(index, asm, images, diffs, self.max_parts, self.n_points)
         self._scenes[index] = scene
         if len(self._scenes) > SCENE_CACHE:
             self._scenes.popitem(last=False)
@@ -225,14 +180,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         n = self.assembly.n_parts
         self._placed = np.zeros(n, dtype=bool)
         self._poses = np.tile(P.IDENTITY_POSE, (n, 1))
-        self._slot_of = np.full(n, -1, dtype=np.int64)  # GT slot claimed by each placed part
-        self._claimed = np.zeros(n, dtype=bool)
-        # [gt slot, part] clamped matching cost CD(T_part X_part, T_slot X_slot): a lower bound
-        # until computed exactly (see envs.matching).
-        self._cost = np.full((n, n), MATCH_CLAMP)
-        self._exact = np.zeros((n, n), dtype=bool)
-        self._mats = np.tile(np.eye(4), (n, 1, 1))
-        self._part_cd = np.full(n, np.nan)  # CD of each placed part against its claimed slot
+        self._scoring = SlotScoring(self.scene)
         self._sequence: list[int] = []
         self._physics_log: list[dict] = []
         self._last_step: dict[str, Any] = {}
@@ -283,45 +231,49 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             info["episode"] = self._episode_summary()
             info["is_success"] = bool(info["episode"]["sr"] == 1.0)
             self._episode_ready = False
-        if self.reward_mode == "dense":
-            reward = self.compute_dense_reward(info)
-        else:
-            reward = self.compute_sparse_reward(info, terminated)
-        return self._get_obs(), float(reward), terminated, False, info
+        terms = self.reward_terms(info, terminated)
+        info.update({f"reward_{name}": value for name, value in terms.items()})
+        return self._get_obs(), R.total(terms), terminated, False, info
 
     def _place(self, part: int, pose: np.ndarray) -> None:
-        asm = self.assembly
-        clouds, gt = self.scene.clouds, self.scene.gt_matrices
         self._placed[part] = True
         self._poses[part] = pose
         self._sequence.append(part)
-        t_part = self._mats[part] = P.pose_to_matrix(pose)
-        group = asm.groups[self.scene.group_of[part]]
-        free = [j for j in group if not self._claimed[j]]
-        estimate = {}
-        if len(group) > 1:
-            for j in group:
-                low, estimate[j] = clouds.bounds(part, t_part, j, gt[j])
-                self._cost[j, part] = min(low, MATCH_CLAMP)
-        # Claim the free slot that looks closest (a cheap estimate; the final matching is exact).
-        slot = min(free, key=lambda j: (estimate.get(j, 0.0), j))
-        matched = clouds.chamfer(part, t_part, slot, gt[slot])
-        self._cost[slot, part] = min(matched, MATCH_CLAMP)
-        self._exact[slot, part] = True
-        self._claimed[slot] = True
-        self._slot_of[part] = slot
-        # The part's distance puts its pose on the slot's own points (as the official metric).
-        cd = matched if clouds.same(part, slot) else clouds.chamfer(slot, t_part, slot, gt[slot])
-        self._part_cd[part] = cd
-        self._last_step = {"part": part, "slot": slot, "cd": float(cd)}
+        slot, cd = self._scoring.place(part, pose)
+        self._last_step = {"part": part, "slot": slot, "cd": cd}
         if self.physics:
             self._last_step["physics"] = self._physics_check(part)
 
+    # ------------------------------------------------------------------------------ physics
+    def _scene_physics(self) -> ScenePhysics:
+        """The current scene's physics state, built on first use (with the env's world and hull cache)."""
+        from assembly_sim.physics.collision import HullCache
+        from assembly_sim.physics.scene import PhysicsScene
+        from envs.physics_check import ScenePhysics
+
+        if self._world is None:
+            self._world = PhysicsScene()
+        if self._hull_cache is None:
+            self._hull_cache = HullCache()
+        if self.scene.physics is None:
+            self.scene.physics = ScenePhysics.for_assembly(self.scene.assembly, self._hull_cache)
+        return self.scene.physics
+
     def _physics_check(self, part: int) -> dict[str, Any]:
         """Interpenetration and settling of the partial assembly after placing ``part``."""
-        from envs.physics_check import check_placement
+        from envs.physics_check import Placement, check_placement
 
-        return check_placement(self, part)
+        phys = self._scene_physics()
+        placement = Placement(
+            part=part,
+            placed=[int(i) for i in np.flatnonzero(self._placed)],
+            poses=self._poses.copy(),
+            slot_of=self._scoring.slot_of.copy(),
+            settle_seconds=self.settle_seconds,
+        )
+        figures, log_entry = check_placement(phys, self._world, placement)
+        self._physics_log.append(log_entry)
+        return figures
 
     def evaluate(self) -> dict[str, Any]:
         """Per-step figures of the last placement (fresh objects every call)."""
@@ -341,51 +293,25 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
     def _episode_summary(self) -> dict[str, Any]:
         """PA/SR/KT after the official Hungarian matching, and the physics totals."""
         asm = self.assembly
-        n = asm.n_parts
-        clouds, gt = self.scene.clouds, self.scene.gt_matrices
-        perm = np.arange(n)
-        for g in asm.groups:
-            if len(g) > 1:
-                g = np.asarray(g)
-
-                def exact(r: int, c: int, g: np.ndarray = g) -> float:
-                    return min(clouds.chamfer(g[c], self._mats[g[c]], g[r], gt[g[r]]), MATCH_CLAMP)
-
-                rows, cols = lazy_assignment(self._cost[np.ix_(g, g)], self._exact[np.ix_(g, g)], exact)
-                perm[g[rows]] = g[cols]
-        part_cd = np.empty(n)
-        for j in range(n):
-            i = perm[j]
-            cached = self._slot_of[i] == j
-            part_cd[j] = self._part_cd[i] if cached else clouds.chamfer(j, self._mats[i], j, gt[j])
-        ok = part_cd <= PA_THRESHOLD
         summary: dict[str, Any] = {
             "assembly_id": asm.id,
             "category": asm.category,
-            "n_parts": n,
-            "pa": float(ok.mean()),
-            "sr": float(ok.all()),
-            "kt": matched_kendall_tau(self._sequence, perm, asm.order),
-            "part_cd": [float(d) for d in part_cd],
+            "n_parts": asm.n_parts,
+            **self._scoring.episode_metrics(self._sequence),
             "order": [int(k) for k in self._sequence],
         }
         if self.physics:
             from envs.physics_check import episode_physics
 
-            summary["physics"] = episode_physics(self)
+            summary["physics"] = episode_physics(self._physics_log, self._scene_physics())
         return summary
 
-    def compute_dense_reward(self, info: dict[str, Any]) -> float:
-        """Shaped reward of one placement (see the module constants)."""
-        r = -min(info["part_cd"] / CD_SCALE, 1.0) + CORRECT_BONUS * float(info["correct"])
-        if self.physics:
-            r -= PENETRATION_PENALTY * min(info["new_interpenetrations"], 2)
-            r -= DISPLACEMENT_PENALTY * info["new_displaced"] / max(info["placed_count"], 1)
-        return float(r)
-
-    def compute_sparse_reward(self, info: dict[str, Any], terminated: bool) -> float:
-        """1 on the last step when every part is within the PA threshold, else 0."""
-        return float(terminated and info["is_success"])
+    def reward_terms(self, info: dict[str, Any], terminated: bool) -> dict[str, float]:
+        """The reward's named terms for one step's ``info`` (see :mod:`envs.reward`); the reward
+        is their sum."""
+        if self.reward_mode == "dense":
+            return R.dense_terms(info, self.reward_weights, self.physics)
+        return R.sparse_terms(info, terminated)
 
     # -------------------------------------------------------------------------- observation
     def _get_obs(self) -> dict[str, Any]:
@@ -426,7 +352,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         asm = self.assembly
         self._renderer.load(asm, key=(self.scene.index, asm.id))
         colors = np.array(
-            [_CORRECT_RGB if c <= PA_THRESHOLD else _WRONG_RGB for c in np.nan_to_num(self._part_cd)]
+            [_CORRECT_RGB if c <= PA_THRESHOLD else _WRONG_RGB for c in np.nan_to_num(self._scoring.part_cd)]
         )
         if self._sequence:
             colors[self._sequence[-1]] = _LAST_RGB

@@ -53,17 +53,26 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
     | `target_part` | `Box(0, 1, (M,), float32)` | one-hot: the part to place now (zeros when done) |
 
     ## Rewards
-    `reward_mode="dense"` (per step, in [-3, 1]):
-    `-min(CD / 0.1, 1) + 1[CD <= 0.01] - 0.5 * min(new interpenetrating pairs, 2)
-    - 1.0 * (newly displaced parts / placed parts)`. `CD` is the squared chamfer distance of the
-    placed part against its matched ground-truth slot: equivalent parts (a chair's legs) are
-    interchangeable, so a placement claims the closest slot of its group that no earlier placement
-    has claimed. The physics terms count only what the ground truth does not do itself: a pair
-    that interpenetrates where the matched ground-truth slots do not, and a part that moves while
-    the same slots at their ground-truth poses, settled alone, do not (with `physics=False` both
-    terms are 0). Placing every part exactly earns `n_parts`.
-    `reward_mode="sparse"`: 1 on the last step if every part is within the PA threshold (success),
-    else 0.
+    The reward is a weighted sum of named terms, each reported in `info` as `reward_<name>`
+    (weighted, so they add up to the reward). `reward_mode="dense"` (per step; in [-3, 1] with
+    the default weights):
+
+    | term | value |
+    |------|-------|
+    | `distance` | `-distance_cost_weight * min(CD / 0.1, 1)` |
+    | `correct` | `correct_reward_weight * 1[CD <= 0.01]` |
+    | `penetration` | `-penetration_cost_weight * min(new interpenetrating pairs, 2)` |
+    | `displacement` | `-displacement_cost_weight * newly displaced parts / placed parts` |
+
+    `CD` is the squared chamfer distance of the placed part against its matched ground-truth
+    slot: equivalent parts (a chair's legs) are interchangeable, so a placement claims the
+    closest slot of its group that no earlier placement has claimed. The physics terms count
+    only what the ground truth does not do itself: a pair that interpenetrates where the matched
+    ground-truth slots do not, and a part that moves while the same slots at their ground-truth
+    poses, settled alone, do not (with `physics=False` both terms are 0). Placing every part
+    exactly earns `n_parts` (default weights).
+    `reward_mode="sparse"`: one term, `success`: 1 on the last step if every part is within the
+    PA threshold, else 0.
 
     ## Starting State
     A furniture is drawn uniformly from the source with the env's seeded RNG (or named by
@@ -73,9 +82,10 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
     Termination: when every part of the furniture has been placed (`n_parts` steps). There is no
     truncation. `info` after each step holds `part`, `matched_part`, `part_cd`, `correct`,
     `placed_count` and, with physics on, `penetration_depth`, `interpenetrating_parts`,
-    `new_interpenetrations`, `displaced_parts`, `new_displaced`, `max_displacement`; the last step
-    adds `is_success` and `episode` with the episode's `pa`, `sr`, `kt`, `part_cd` (official
-    Hungarian matching) and, with physics on, a `physics` summary.
+    `new_interpenetrations`, `displaced_parts`, `new_displaced`, `max_displacement`, and the
+    reward's terms `reward_<name>` (see Rewards); the last step adds `is_success` and `episode`
+    with the episode's `pa`, `sr`, `kt`, `part_cd` (official Hungarian matching) and, with
+    physics on, a `physics` summary.
 
     ## Arguments
     ```python
@@ -95,9 +105,14 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
     * `settle_seconds=0.25`: simulated settling time per step (stops early once at rest).
     * `render_mode=None` or `"rgb_array"`; `render_size=256`: the picture is the step diagram
       beside the shaded scene, `(render_size, 2 * render_size, 3)`.
+    * `distance_cost_weight=1.0`, `correct_reward_weight=1.0`, `penetration_cost_weight=0.5`,
+      `displacement_cost_weight=1.0`: the dense reward's weights (finite numbers).
 
     ## Version History
     * v0: Initial version.
+    * v0, revised: the reward is a weighted sum of named terms with the weights as arguments and
+      each term in `info` as `reward_<name>`; the default weights give exactly the earlier reward,
+      so the id stays v0.
     """
 
     def _observation_spaces(self) -> dict[str, spaces.Space]:
@@ -154,6 +169,7 @@ class ManualAssemblyOrderEnv(SequentialAssemblyEnv):
 
     ## Version History
     * v0: Initial version.
+    * v0, revised: as `ManualAssembly-v0` (named reward terms, their weights as arguments).
     """
 
     chooses_part = True

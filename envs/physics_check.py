@@ -11,12 +11,17 @@ their matched ground-truth slots do not interpenetrate at the ground-truth poses
 displaced part is *new* only if its slot does not move when the same slots are settled at their
 ground-truth poses (a manual's order can leave a part unsupported for a step). Reference
 settles are cached per set of slots, across episodes.
+
+The env hands :func:`check_placement` what it reads (a :class:`Placement`, the scene's
+:class:`ScenePhysics` and the env's PyBullet world) and records what it returns; nothing here
+writes the env's state.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,9 +32,6 @@ from assembly_sim.physics.proximity import DEFAULT_MARGIN, proximity
 from assembly_sim.physics.scene import PhysicsScene
 from assembly_sim.physics.shape import Hull, part_shapes
 from assembly_sim.physics.stability import settle
-
-if TYPE_CHECKING:
-    from envs.base import SequentialAssemblyEnv
 
 # Settling in the env is brief (0.25 s by default), so a run may stop once every body has been at
 # rest for 0.05 s, after at least 0.1 s (the evaluation's 0.25 s / 0.5 s would never stop a 0.25 s
@@ -79,24 +81,30 @@ class ScenePhysics:
         return out
 
 
-def scene_physics(env: SequentialAssemblyEnv) -> ScenePhysics:
-    """The current scene's physics state, built on first use (and the env's world and hull cache)."""
-    if env._world is None:
-        env._world = PhysicsScene()
-    if env._hull_cache is None:
-        env._hull_cache = HullCache()
-    scene = env.scene
-    if scene.physics is None:
-        scene.physics = ScenePhysics.for_assembly(scene.assembly, env._hull_cache)
-    return scene.physics
+@dataclass(frozen=True)
+class Placement:
+    """The partial assembly just after a placement, as the env hands it to :func:`check_placement`.
+
+    Attributes:
+        part: the part just placed.
+        placed: every placed part (``part`` included), in index order.
+        poses: ``(N, 7)`` commanded poses (those of unplaced parts are ignored).
+        slot_of: ``(N,)`` ground-truth slot each placed part claimed.
+        settle_seconds: settling time of the step.
+    """
+
+    part: int
+    placed: list[int]
+    poses: np.ndarray
+    slot_of: np.ndarray
+    settle_seconds: float
 
 
-def check_placement(env: SequentialAssemblyEnv, part: int) -> dict[str, Any]:
-    """Figures of the placement of ``part`` (already recorded as placed in ``env``)."""
-    phys = scene_physics(env)
-    placed = [int(i) for i in np.flatnonzero(env._placed)]
-    poses = env._poses
-    slot = env._slot_of
+def check_placement(
+    phys: ScenePhysics, world: PhysicsScene, placement: Placement
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Figures of one placement: ``(the step's info entries, the episode log entry)``."""
+    part, placed, poses, slot = placement.part, placement.placed, placement.poses, placement.slot_of
     shapes = part_shapes(phys.hulls)
     prox = proximity(shapes, poses, placed, margin=DEFAULT_MARGIN)
     pen = penetration_from_proximity(shapes, prox)
@@ -109,15 +117,15 @@ def check_placement(env: SequentialAssemblyEnv, part: int) -> dict[str, Any]:
         phys.hulls,
         poses,
         mode="welded",
-        seconds=env.settle_seconds,
+        seconds=placement.settle_seconds,
         weld_pairs=graph.edges,
         indices=placed,
-        scene=env._world,
+        scene=world,
         rest_seconds=REST_SECONDS,
         min_seconds=MIN_SECONDS,
     )
     displaced = placed if res.exploded else res.displaced_parts
-    ref = phys.gt_displaced(frozenset(int(slot[i]) for i in placed), env.settle_seconds, env._world)
+    ref = phys.gt_displaced(frozenset(int(slot[i]) for i in placed), placement.settle_seconds, world)
     new_disp = [i for i in displaced if int(slot[i]) not in ref]
     out = {
         "penetration_depth": float(depth),
@@ -129,32 +137,28 @@ def check_placement(env: SequentialAssemblyEnv, part: int) -> dict[str, Any]:
         "exploded": bool(res.exploded),
         "settle_steps": int(res.steps),
     }
-    env._physics_log.append(
-        {
-            "pairs": [(min(part, j), max(part, j)) for j in partners],
-            "new_pairs": len(new_pen),
-            "depth": float(depth),
-            "displaced": list(out["displaced_parts"]),
-            "new_displaced": len(new_disp),
-            "connected": bool(graph.connected),
-            "rooted": bool(graph.rooted),
-            "stable": bool(res.stable),
-        }
-    )
-    return out
+    log_entry = {
+        "pairs": [(min(part, j), max(part, j)) for j in partners],
+        "new_pairs": len(new_pen),
+        "depth": float(depth),
+        "displaced": list(out["displaced_parts"]),
+        "new_displaced": len(new_disp),
+        "connected": bool(graph.connected),
+        "rooted": bool(graph.rooted),
+        "stable": bool(res.stable),
+    }
+    return out, log_entry
 
 
-def episode_physics(env: SequentialAssemblyEnv) -> dict[str, Any]:
-    """Physics summary of a finished episode (from the per-step log; no extra simulation).
+def episode_physics(log: list[dict[str, Any]], phys: ScenePhysics) -> dict[str, Any]:
+    """Physics summary of a finished episode from its per-step ``log`` (no extra simulation).
 
     Every pair of parts was checked when the later of the two was placed, so the pairs listed
     are exactly the interpenetrating pairs of the final assembly; ``connected``, ``rooted`` and
     ``welded_stable`` are those of the final (complete) assembly's check.
     """
-    log = env._physics_log
     pairs = sorted({p for entry in log for p in entry["pairs"]})
     final = log[-1]
-    phys = scene_physics(env)
     return {
         "interpenetrating_pairs": [[int(i), int(j)] for i, j in pairs],
         "max_penetration_depth": float(max((e["depth"] for e in log), default=0.0)),
