@@ -3,8 +3,9 @@
 Each command is a ``_cmd_<name>(args)`` function with a ``_add_<name>(subparsers)`` that declares
 its arguments. ``model`` and ``envs`` are imported lazily inside the commands that need them, so
 the other commands start without torch. User errors (:class:`UserError`, bad arguments, a path
-that cannot be created or written) print one line and exit with status 2; Ctrl-C exits with 130
-and what was written so far is kept.
+that cannot be created or written) print one line and exit with status 2; SIGINT (Ctrl-C) or
+SIGTERM ends any command within seconds with status 130 or 143, its child processes with it
+(:mod:`assembly_sim.interrupt`), and what was written so far is kept.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from assembly_sim import interrupt
 from assembly_sim.errors import UserError
 
 
@@ -164,6 +166,12 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="metric convention (image_pa: Image-PA's unsquared, averaged part distance)")
     p.add_argument("--threshold", type=float, default=0.01, help="part-accuracy distance threshold")
     p.add_argument("--overwrite", action="store_true", help="discard earlier results in --out")
+    p.add_argument("--cache", default=None,
+                   help="hull cache folder, as for 'decompose --cache' (default $ASSEMBLY_SIM_CACHE or "
+                        "~/.cache/assembly-sim/coacd)")
+    p.add_argument("--task-timeout", type=float, default=1800.0, metavar="SECONDS",
+                   help="stop an assembly that takes longer in its worker and report it as failed "
+                        "(default 1800; 0: no limit)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -175,6 +183,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.evaluation.summary import format_summary
 
+    if args.cache is not None and Path(args.cache).exists() and not Path(args.cache).is_dir():
+        raise UserError("--cache exists and is not a folder", args.cache)
     dataset = load_dataset(args.dataset)
     source = open_source(args.predictions, seed=args.seed)
     options = EvalOptions(
@@ -182,7 +192,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     )
     summary = pipeline.run_evaluation(
         dataset, source, args.out, options, workers=args.workers, ray_address=args.ray,
-        overwrite=args.overwrite, progress=not args.no_progress,
+        overwrite=args.overwrite, progress=not args.no_progress, hull_cache=args.cache,
+        task_timeout=args.task_timeout or None,
     )
     print(format_summary(summary))
     print(f"results: {args.out} ({summary['n_evaluated']} evaluated, {summary['n_skipped']} without a "
@@ -444,7 +455,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with interrupt.handle_signals():  # SIGTERM ends a command like Ctrl-C, children included
+            return int(args.func(args) or 0)
     except UserError as err:
         print(f"assembly-sim {args.command}: error: {err}", file=sys.stderr)
         return 2
@@ -456,10 +468,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         problem = "exists and is not a folder" if isinstance(err, FileExistsError) else err.strerror
         print(f"assembly-sim {args.command}: error: {err.filename}: {problem}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         how = "rerun with --resume to resume" if args.command == "train" else "rerun to resume"
         print(f"assembly-sim {args.command}: interrupted; finished work is kept, {how}", file=sys.stderr)
-        return 130
+        return interrupt.exit_status(err)
 
 
 if __name__ == "__main__":

@@ -48,7 +48,8 @@ def run_demo(
     from assembly_sim.datasets.generation import generate_dataset
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation.assess import EvalOptions
-    from assembly_sim.evaluation.pipeline import run_evaluation, run_fingerprint
+    from assembly_sim.evaluation.fingerprint import run_fingerprint
+    from assembly_sim.evaluation.pipeline import run_evaluation
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.evaluation.results import read_run
     from assembly_sim.report.html import write_report

@@ -97,7 +97,7 @@ def test_gt_source_scores_perfectly_and_writes_every_output(ds, tmp_path):
     recs = read_records(out)
     assert set(recs) == set(ds.ids)
     for r in recs.values():
-        assert set(r) == {"id", "category", "n_parts", "geometry", "physics"}
+        assert set(r) == {"id", "category", "n_parts", "geometry", "physics", "assembly_sha256"}
         assert set(r["geometry"]) == {"scd", "pa", "sr", "kt", "part_cd"}
         assert r["geometry"]["pa"] == 1.0 and r["geometry"]["scd"] == 0.0 and r["physics"] is None
     assert summary["n_evaluated"] == 3 and summary["complete"] and summary["failed"] == {}

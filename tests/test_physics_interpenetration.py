@@ -1,4 +1,3 @@
-import time
 
 import numpy as np
 import pytest
@@ -84,15 +83,12 @@ def test_ground_truth_furniture_does_not_interpenetrate(tmp_path):
         assert res.pairs == [], asm.id
 
 
-def test_twenty_parts_are_fast():
+def test_twenty_touching_parts_do_not_interpenetrate():
+    # Its speed (about 5 ms on one core) is measured by scripts/bench_physics.py, not asserted here.
     cube = box_hulls(0.1, 0.1, 0.1)
     grid = np.stack([pose((0.1 * (k % 5), 0.1 * (k // 5), 0.05)) for k in range(20)])  # 20 touching cubes
-    interpenetration([cube] * 20, grid)
-    t = time.perf_counter()
     res = interpenetration([cube] * 20, grid)
-    elapsed = time.perf_counter() - t
     assert res.pairs == []
-    assert elapsed < 0.5  # about 5 ms on one core; generous for a loaded CI machine
 
 
 # A shelf plank resting flush on an apron (procedural table, seed 3): FCL's signed distance

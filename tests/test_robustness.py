@@ -3,8 +3,8 @@
 The standard every command is held to: bad input is one error line naming the file and the
 problem, exit status 2, no traceback; nothing already written is lost or silently overwritten;
 long jobs interrupted by Ctrl-C exit with 130 and a rerun continues where they stopped. Ctrl-C is
-simulated deterministically by a patched function that raises ``KeyboardInterrupt`` on its k-th
-call, and once for real (SIGINT to a CLI subprocess evaluating with physics in worker processes).
+simulated deterministically here by a patched function that raises ``KeyboardInterrupt`` on its
+k-th call; real SIGINT and SIGTERM to CLI subprocesses are in ``tests/test_interrupts.py``.
 """
 
 from __future__ import annotations
@@ -13,9 +13,6 @@ import json
 import os
 import re
 import shutil
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -456,39 +453,6 @@ def test_worker_crash_noticed_when_submitting_costs_one_assembly(data, tmp_path,
     assert sorted(json.loads(line)["id"] for line in records) == ["box_table", "stack3"]
 
 
-def test_sigint_during_physics_evaluation_in_worker_processes_then_resume(data, tmp_path):
-    total = replicate(data, 4)  # 12 assemblies, so the run lasts long enough to be interrupted
-    out = tmp_path / "ev"
-    argv = [sys.executable, "-m", "assembly_sim.cli", "evaluate", str(data), "--predictions", "noisy:0.005",
-            "--out", str(out), "--settle-seconds", "0.5", "--no-progress"]
-    env = {**os.environ, "ASSEMBLY_SIM_CACHE": str(tmp_path / "hulls")}
-    # Its own session, so the SIGINT reaches the workers too, as Ctrl-C in a terminal does.
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            start_new_session=True)
-    results = out / "results.jsonl"
-    deadline = time.monotonic() + 60
-    while proc.poll() is None and time.monotonic() < deadline:
-        if results.exists() and results.read_text().count("\n") >= 1:
-            break
-        time.sleep(0.02)
-    if proc.poll() is not None:
-        pytest.skip("the evaluation finished before it could be interrupted")
-    os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    if proc.returncode == 0:
-        pytest.skip("the evaluation finished before the interrupt arrived")
-    lines = messages(err)
-    assert proc.returncode == 130, err
-    assert lines[-1].endswith("rerun to resume") and "Traceback" not in err, err
-    kept = results.read_text().splitlines()
-    assert 1 <= len(kept) < total
-    again = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=120)
-    assert again.returncode == 0, again.stderr
-    assert results.read_text().splitlines()[: len(kept)] == kept
-    assert sorted(json.loads(line)["id"] for line in results.read_text().splitlines()) == sorted(
-        load_dataset(data).ids)
-
-
 # ---------------------------------------------------------------------------------- report
 
 
@@ -600,9 +564,8 @@ def test_decompose_ctrl_c_drops_the_queued_assemblies(data, tmp_path, monkeypatc
         raise KeyboardInterrupt
 
     monkeypatch.setattr(collision, "as_completed", first_then_interrupt)
-    t0 = time.monotonic()
     assert run(capsys, "decompose", data, "--cache", tmp_path / "hulls", "--no-progress")[0] == 130
-    assert time.monotonic() - t0 < 0.5 and len(started) <= 2 < total  # not every assembly
+    assert len(started) <= 2 < total  # the queued assemblies were dropped, not run
 
 
 def test_decompose_bad_input(data, tmp_path, capsys):

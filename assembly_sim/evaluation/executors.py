@@ -1,106 +1,197 @@
 """Executors: run :func:`~assembly_sim.evaluation.assess.task` over a stream of jobs.
 
-Each takes an iterator of ``(assembly, prediction, options)`` jobs and yields
-:data:`~assembly_sim.evaluation.assess.TaskResult` tuples in completion order:
+Each takes an iterator of ``(assembly, prediction, options)`` jobs and :class:`TaskSettings`, and
+yields :data:`~assembly_sim.evaluation.assess.TaskResult` tuples in completion order:
 
-- :func:`run_serial`: in this process;
-- :func:`run_pool`: a spawn-context process pool (PyBullet holds the GIL, threads would not help)
-  that survives workers killed by native crashes;
+- :func:`run_serial`: in this process (no task timeout: a native call cannot be stopped here);
+- :func:`run_pool`: worker processes, one job each at a time, so a worker that dies (an abort in
+  PyBullet, FCL or CoACD) or outlives the task timeout costs exactly its own assembly: it is
+  killed with its children, reported as failed, and replaced;
 - :func:`run_ray`: tasks on a Ray cluster (``"local"`` starts a local instance unless Ray is
-  already initialised).
+  already initialised), with the same timeout.
 
 Assemblies are loaded by the caller and shipped to the workers, so cluster nodes need no access to
-the dataset folder. At most ``2 * workers`` jobs are in flight, which bounds memory on large datasets.
+the dataset folder. At most ``2 * workers`` jobs are loaded at once, which bounds memory.
+
+On an interrupt (or any exception) the pool's workers are killed at once with their process
+groups (the CoACD subprocesses they started die with them); a local Ray instance is shut down.
 """
 
 from __future__ import annotations
 
+import os
+import time
+from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from multiprocessing import get_context
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
 from typing import Any
 
+from assembly_sim import interrupt
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.assess import Judge, TaskResult, task
 
+# Per assembly, in a worker: well above a cold-cache 20-part assembly (CoACD's own limit is 120 s
+# per distinct concave mesh; the judge itself takes seconds), far below "forever".
+DEFAULT_TASK_TIMEOUT = 1800.0
 CRASH_MESSAGE = "the worker process died while evaluating it (a crash in native code)"
 
 
-def run_serial(jobs: Iterator[tuple], judge: Judge | None) -> Iterator[TaskResult]:
-    """Run every job in this process."""
-    for asm, pred, options in jobs:
-        yield task(asm, pred, options, judge)
+def timeout_message(seconds: float) -> str:
+    """The failure message of a task stopped by the timeout."""
+    return f"timed out after {seconds:g} s (its worker was stopped; --task-timeout changes the limit)"
 
 
-def run_pool(jobs: Iterator[tuple], judge: Judge | None, workers: int) -> Iterator[TaskResult]:
-    """Run jobs in a spawn process pool, surviving workers killed by native crashes.
+@dataclass(frozen=True)
+class TaskSettings:
+    """How tasks run; nothing here changes results (so none of it is in the run fingerprint).
 
-    When a worker dies (an abort in PyBullet, FCL or CoACD), every task in flight is lost with it
-    and the culprit is unknown. Those suspects are rerun one at a time in a fresh pool: a suspect
-    that kills a worker on its own is reported as failed, the others complete normally.
+    Attributes:
+        judge: physics judge ``(assembly, poses, settle_seconds) -> P``; None: the real one.
+        hull_cache: hull cache folder of the real judge (None: its default root).
+        timeout: seconds one task may run in a worker before it is stopped and reported as
+            failed; None: no limit. Not enforced by :func:`run_serial`.
     """
+
+    judge: Judge | None = None
+    hull_cache: str | None = None
+    timeout: float | None = DEFAULT_TASK_TIMEOUT
+
+
+def _call(job: tuple, settings: TaskSettings) -> TaskResult:
+    asm, pred, options = job
+    return task(asm, pred, options, settings.judge, settings.hull_cache)
+
+
+def run_serial(jobs: Iterator[tuple], settings: TaskSettings) -> Iterator[TaskResult]:
+    """Run every job in this process."""
+    for job in jobs:
+        yield _call(job, settings)
+
+
+def _worker_main(conn: Connection, settings: TaskSettings, parent: int) -> None:
+    """A pool worker: its own process group, dies with the parent, one job at a time."""
+    interrupt.child_setup(parent, own_group=True)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        conn.send(_call(job, settings))
+
+
+@dataclass
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+    job: tuple | None = None
+    started: float = 0.0
+
+
+def _start_worker(ctx: Any, settings: TaskSettings) -> _Worker:
+    parent_end, child_end = ctx.Pipe()
+    proc = ctx.Process(target=_worker_main, args=(child_end, settings, os.getpid()), daemon=True)
+    with interrupt.sigint_ignored():  # inherited: a Ctrl-C cannot hit it before child_setup runs
+        proc.start()
+    child_end.close()
+    return _Worker(proc, parent_end)
+
+
+def _stop_worker(w: _Worker, graceful: bool = False) -> None:
+    if graceful and w.process.is_alive():
+        try:
+            w.conn.send(None)
+            w.process.join(timeout=5)
+        except OSError:
+            pass
+    if w.process.is_alive() or not graceful:
+        if w.process.pid is not None:
+            interrupt.kill_group(w.process.pid)
+        w.process.join(timeout=5)
+    w.conn.close()
+
+
+def _hand_over(w: _Worker, job: tuple, ctx: Any, settings: TaskSettings) -> _Worker:
+    """Give ``job`` to idle worker ``w``, or to a fresh one if ``w`` died while idle."""
+    for _ in range(2):
+        if w.process.is_alive():
+            try:
+                w.conn.send(job)
+                w.job, w.started = job, time.monotonic()
+                return w
+            except OSError:  # it died between the check and the send
+                pass
+        _stop_worker(w)
+        w = _start_worker(ctx, settings)
+    raise RuntimeError("evaluation worker processes die as soon as they start")
+
+
+def run_pool(jobs: Iterator[tuple], settings: TaskSettings, workers: int) -> Iterator[TaskResult]:
+    """Run jobs in ``workers`` spawned processes (PyBullet holds the GIL, threads would not help)."""
     ctx = get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-    inflight: dict[Future, tuple] = {}
-    suspects: list[tuple] = []
-    isolating = False
     pending = iter(jobs)
+    loaded: deque[tuple] = deque()
     exhausted = False
+    pool: list[_Worker] = []
+    done = False
     try:
+        pool = [_start_worker(ctx, settings) for _ in range(workers)]
         while True:
-            if isolating and not inflight:
-                if suspects:
-                    job = suspects.pop(0)
-                    inflight[pool.submit(task, *job, judge)] = job
+            while not exhausted and len(loaded) < workers:  # load ahead while the workers run
+                job = next(pending, None)
+                if job is None:
+                    exhausted = True
                 else:
-                    isolating = False
-            if not isolating:
-                while not exhausted and len(inflight) < 2 * workers:
-                    job = next(pending, None)
-                    if job is None:
-                        exhausted = True
-                    else:
-                        try:
-                            inflight[pool.submit(task, *job, judge)] = job
-                        except BrokenProcessPool:
-                            # A worker died since the last wait (its own future reports it below);
-                            # this job never ran: it waits with the suspects for a fresh pool.
-                            suspects.append(job)
-                            break
-            if not inflight:
-                if not suspects:
-                    break
-                pool.shutdown(wait=False, cancel_futures=True)  # broken with nothing left to report it
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-                isolating = True
-                continue
-            done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-            broken = False
-            for fut in done:
-                job = inflight.pop(fut)
-                try:
-                    yield fut.result()
-                except BrokenProcessPool:
-                    broken = True
-                    if isolating:
-                        yield job[0].id, None, CRASH_MESSAGE
-                    else:
-                        suspects.append(job)
-            if broken:
-                suspects.extend(inflight.values())
-                inflight.clear()
-                pool.shutdown(wait=False, cancel_futures=True)
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-                isolating = True
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+                    loaded.append(job)
+            for k, w in enumerate(pool):
+                if w.job is None and loaded:
+                    pool[k] = w = _hand_over(w, loaded.popleft(), ctx, settings)
+            busy = [w for w in pool if w.job is not None]
+            if not busy:
+                break
+            wait_for = None
+            if settings.timeout is not None:
+                wait_for = max(0.0, min(w.started for w in busy) + settings.timeout - time.monotonic())
+            ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy], wait_for))
+            now = time.monotonic()
+            for k, w in enumerate(pool):
+                if w.job is None:
+                    continue
+                result = None
+                if w.conn in ready:
+                    try:
+                        result = w.conn.recv()
+                    except (EOFError, OSError):
+                        result = None
+                if result is not None:
+                    w.job = None
+                    yield result
+                elif w.conn in ready or w.process.sentinel in ready:
+                    yield w.job[0].id, None, CRASH_MESSAGE
+                    _stop_worker(w)
+                    pool[k] = _start_worker(ctx, settings)
+                elif settings.timeout is not None and now - w.started >= settings.timeout:
+                    yield w.job[0].id, None, timeout_message(settings.timeout)
+                    _stop_worker(w)
+                    pool[k] = _start_worker(ctx, settings)
+        done = True
+    finally:
+        for w in pool:
+            _stop_worker(w, graceful=done)
 
 
-def run_ray(jobs: Iterator[tuple], judge: Judge | None, address: str, workers: int) -> Iterator[TaskResult]:
-    """Run jobs as Ray tasks at ``address`` (``"local"``: a local instance of ``workers`` CPUs)."""
+def run_ray(
+    jobs: Iterator[tuple], settings: TaskSettings, address: str, workers: int
+) -> Iterator[TaskResult]:
+    """Run jobs as Ray tasks at ``address`` (``"local"``: a local instance of ``workers`` CPUs).
+
+    As many tasks are in flight as the cluster has CPUs, so a task's clock for the timeout starts
+    about when it starts running.
+    """
     try:
         import ray
     except ImportError:
@@ -115,29 +206,38 @@ def run_ray(jobs: Iterator[tuple], judge: Judge | None, address: str, workers: i
         except (ConnectionError, ValueError, RuntimeError) as err:
             raise UserError(f"cannot connect to Ray at {address!r}: {err}") from None
         started = True
-    remote = ray.remote(num_cpus=1)(task)
-    limit = 2 * max(1, workers if address == "local" else int(ray.cluster_resources().get("CPU", workers)))
-    inflight: list = []
-    ids: dict[Any, str] = {}
+    remote = ray.remote(num_cpus=1, max_retries=0)(_call)
+    limit = max(1, workers if address == "local" else int(ray.cluster_resources().get("CPU", workers)))
+    inflight: dict[Any, tuple[str, float]] = {}
 
-    def collect() -> tuple:
-        nonlocal inflight
-        done, inflight = ray.wait(inflight, num_returns=1)
-        asm_id = ids.pop(done[0])
-        try:
-            return ray.get(done[0])
-        except ray.exceptions.RayError as err:
-            return asm_id, None, f"Ray task failed: {type(err).__name__}: {str(err).splitlines()[0]}"
+    def collect() -> Iterator[TaskResult]:
+        refs = list(inflight)
+        wait_for = None
+        if settings.timeout is not None:
+            oldest = min(t for _, t in inflight.values())
+            wait_for = max(0.0, oldest + settings.timeout - time.monotonic())
+        done, _ = ray.wait(refs, num_returns=1, timeout=wait_for)
+        for ref in done:
+            asm_id, _ = inflight.pop(ref)
+            try:
+                yield ray.get(ref)
+            except ray.exceptions.RayError as err:
+                yield asm_id, None, f"Ray task failed: {type(err).__name__}: {str(err).splitlines()[0]}"
+        if not done:
+            now = time.monotonic()
+            for ref, (asm_id, t) in list(inflight.items()):
+                if now - t >= settings.timeout:
+                    ray.cancel(ref, force=True)
+                    del inflight[ref]
+                    yield asm_id, None, timeout_message(settings.timeout)
 
     try:
         for job in jobs:
             while len(inflight) >= limit:
-                yield collect()
-            ref = remote.remote(*job, judge)
-            ids[ref] = job[0].id
-            inflight.append(ref)
+                yield from collect()
+            inflight[remote.remote(job, settings)] = (job[0].id, time.monotonic())
         while inflight:
-            yield collect()
+            yield from collect()
     finally:
         for ref in inflight:
             ray.cancel(ref, force=True)

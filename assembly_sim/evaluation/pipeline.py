@@ -5,25 +5,25 @@
 and the results folder (:mod:`~assembly_sim.evaluation.results`, whose docstring describes it).
 
 Resume: a rerun into the same folder skips ids already in ``results.jsonl`` (a truncated last line,
-left by an interrupted run, is dropped and redone). ``run.json`` holds a fingerprint of the
-predictions (file hash, or the ``gt``/``noisy`` spec and seed), of the dataset's ids and of every
-option that changes results; a rerun with a different fingerprint is refused unless ``overwrite``,
-so results of two runs are never mixed. Workers and Ray do not change results and are not part of it.
+left by an interrupted run, is dropped and redone). It is refused, so results of two runs are never
+mixed, when the run fingerprint of ``run.json`` differs (predictions, dataset ids, options) or
+when an assembly already done has changed since (:mod:`~assembly_sim.evaluation.fingerprint`);
+``overwrite`` starts afresh instead.
 
-Parallelism: ``workers > 1`` runs assemblies in a process pool, ``ray_address`` on a Ray cluster
-(see :mod:`~assembly_sim.evaluation.executors`).
+Parallelism: ``workers > 1`` (or the real physics judge, see ``isolate``) runs assemblies in
+worker processes, ``ray_address`` on a Ray cluster; a task that outlives ``task_timeout`` is
+stopped and reported as failed (see :mod:`~assembly_sim.evaluation.executors`).
 
 An exception while evaluating one assembly does not stop the run: it is reported, the assembly is
-not written (a rerun retries it) and :func:`run_evaluation` lists it under ``"failed"``.
+not written (a rerun retries it) and :func:`run_evaluation` lists it under ``"failed"``. SIGINT or
+SIGTERM (:mod:`assembly_sim.interrupt`) stop it: finished records are kept, the summary is
+written for them, and no worker is left running.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
-import os
 import shutil
 import sys
 from collections.abc import Callable, Iterator
@@ -35,37 +35,25 @@ from tqdm import tqdm
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.assess import EvalOptions, Judge
-from assembly_sim.evaluation.executors import run_pool, run_ray, run_serial
+from assembly_sim.evaluation.executors import (
+    DEFAULT_TASK_TIMEOUT,
+    TaskSettings,
+    run_pool,
+    run_ray,
+    run_serial,
+)
+from assembly_sim.evaluation.fingerprint import DIGEST_KEY, assembly_digest, run_identity
 from assembly_sim.evaluation.predictions import FileSource, PredictionSource
 from assembly_sim.evaluation.results import (
     DETAILS,
     OUTPUTS,
     RESULTS,
     RUN,
-    SUMMARY,
     load_existing,
     read_run,
     write_summary_files,
 )
 from assembly_sim.evaluation.summary import summarize
-
-RUN_VERSION = 1
-
-
-def _fingerprint(source: PredictionSource, dataset: Any, options: EvalOptions) -> dict[str, Any]:
-    ids_hash = hashlib.sha256("\n".join(dataset.ids).encode("utf-8")).hexdigest()
-    body = {
-        "predictions": source.fingerprint,
-        "dataset_ids_sha256": ids_hash,
-        "options": dataclasses.asdict(options),
-    }
-    digest = hashlib.sha256(json.dumps(body, sort_keys=True).encode("utf-8")).hexdigest()
-    return {"fingerprint": digest, **body}
-
-
-def run_fingerprint(source: PredictionSource, dataset: Any, options: EvalOptions) -> str:
-    """The fingerprint ``run.json`` records for these inputs: a rerun with the same one resumes."""
-    return _fingerprint(source, dataset, options)["fingerprint"]
 
 
 def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool, keep: Path | None = None) -> None:
@@ -90,7 +78,8 @@ def _prepare_out_dir(out: Path, run: dict[str, Any], overwrite: bool, keep: Path
         if old is None:
             raise UserError("run.json is unreadable; rerun with --overwrite to start afresh", run_path)
         if old.get("fingerprint") != run["fingerprint"]:
-            what = [k for k in ("predictions", "dataset_ids_sha256", "options") if old.get(k) != run.get(k)]
+            keys = ("version", "predictions", "dataset_ids_sha256", "options")
+            what = [k for k in keys if old.get(k) != run.get(k)]
             raise UserError(
                 f"holds results of a different run ({', '.join(what) or 'fingerprint'} differ); "
                 "choose another --out or pass --overwrite",
@@ -105,6 +94,51 @@ def _stderr(message: str) -> None:
     tqdm.write(message, file=sys.stderr)
 
 
+def _check_options(options: EvalOptions, workers: int, task_timeout: float | None) -> None:
+    if workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    if not math.isfinite(options.settle_seconds) or options.settle_seconds < 0:
+        raise UserError(f"--settle-seconds must be >= 0, got {options.settle_seconds}")
+    if options.mode not in ("manual_pa", "image_pa"):
+        raise UserError(f"unknown metrics mode {options.mode!r}")
+    if not math.isfinite(options.threshold) or options.threshold <= 0:
+        raise UserError(f"--threshold must be a positive number, got {options.threshold}")
+    if task_timeout is not None and not (math.isfinite(task_timeout) and task_timeout > 0):
+        raise UserError(f"--task-timeout must be a positive number of seconds, got {task_timeout}")
+
+
+def _check_done(
+    dataset: Any, records: list[dict], out: Path, progress: bool
+) -> dict[str, str]:
+    """Refuse records computed from other data than the dataset's assemblies now hold.
+
+    Returns the finished ids whose assembly cannot be read any more (``{id: error}``): their
+    records are kept (nothing says they are of other data) and they are reported as bad input.
+    """
+    unreadable: dict[str, str] = {}
+    changed: list[str] = []
+    for rec in tqdm(records, desc="check finished", unit="asm", disable=not progress or len(records) < 50,
+                    file=sys.stderr, leave=False):
+        if rec["id"] not in dataset:
+            changed.append(rec["id"])
+            continue
+        try:
+            digest = assembly_digest(dataset.get(rec["id"]))
+        except UserError as err:
+            unreadable[rec["id"]] = str(err)
+            continue
+        if rec.get(DIGEST_KEY) != digest:
+            changed.append(rec["id"])
+    if changed:
+        more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
+        raise UserError(
+            f"holds results of other data: assembly {changed[0]!r}{more} changed since it was evaluated; "
+            "choose another --out or pass --overwrite",
+            out,
+        )
+    return unreadable
+
+
 def run_evaluation(
     dataset: Any,
     source: PredictionSource,
@@ -117,13 +151,15 @@ def run_evaluation(
     progress: bool = True,
     log: Callable[[str], None] = _stderr,
     isolate: bool | None = None,
+    hull_cache: str | Path | None = None,
+    task_timeout: float | None = DEFAULT_TASK_TIMEOUT,
 ) -> dict[str, Any]:
     """Evaluate every assembly of ``dataset`` that ``source`` predicts; write the output folder.
 
     Args:
         dataset: a :class:`assembly_sim.datasets.dataset.Dataset`.
         source: where the predictions come from (:func:`assembly_sim.evaluation.predictions.open_source`).
-        out_dir: output folder (created; resumed when it holds a run with the same fingerprint).
+        out_dir: output folder (created; resumed when it holds a run of the same inputs).
         options: what to compute (physics on/off, settling time, metric mode and threshold;
             default :class:`EvalOptions`).
         workers: processes (1 runs in this process); with Ray, the local instance's CPUs.
@@ -133,8 +169,12 @@ def run_evaluation(
         progress: show a tqdm bar.
         log: where warnings and per-assembly failures go.
         isolate: evaluate in worker processes even with ``workers == 1``, so that a native crash
-            (PyBullet, FCL and CoACD can abort the process) costs one assembly, not the run.
-            Default: on when the real physics judge runs.
+            (PyBullet, FCL and CoACD can abort the process) or a hang costs one assembly, not the
+            run. Default: on when the real physics judge runs.
+        hull_cache: the real judge's hull cache folder (default: its default root, see
+            :func:`assembly_sim.physics.collision.default_cache_root`).
+        task_timeout: seconds one assembly may take in a worker process before it is stopped and
+            reported as failed (None: no limit; not enforced in this process).
     Returns:
         The summary (also written to ``summary.json``) with ``"n_evaluated"``, ``"n_skipped"``
         (dataset ids without a prediction), ``"failed"`` ({id: message}) and ``"complete"``;
@@ -142,21 +182,13 @@ def run_evaluation(
         unreadable assembly, a prediction that does not fit it), not the evaluation.
     """
     options = options if options is not None else EvalOptions()
-    if workers < 1:
-        raise UserError(f"--workers must be >= 1, got {workers}")
-    if not math.isfinite(options.settle_seconds) or options.settle_seconds < 0:
-        raise UserError(f"--settle-seconds must be >= 0, got {options.settle_seconds}")
-    if options.mode not in ("manual_pa", "image_pa"):
-        raise UserError(f"unknown metrics mode {options.mode!r}")
-    if not math.isfinite(options.threshold) or options.threshold <= 0:
-        raise UserError(f"--threshold must be a positive number, got {options.threshold}")
+    _check_options(options, workers, task_timeout)
     if len(dataset) == 0:
         raise UserError("dataset has no assemblies", dataset.root)
     out = Path(out_dir)
     skipped = source.check(dataset)
     run = {
-        "version": RUN_VERSION,
-        **_fingerprint(source, dataset, options),
+        **run_identity(source, dataset, options),
         "predictions_spec": source.spec,
         "seed": getattr(source, "seed", None),
         "dataset": str(Path(dataset.root).resolve()),
@@ -169,13 +201,16 @@ def run_evaluation(
     results_path = out / RESULTS
     records = load_existing(results_path)
     load_existing(out / DETAILS, ("id",))  # drops a truncated last line before more is appended
+    failed: dict[str, str] = _check_done(dataset, records, out, progress)
+    input_errors: list[str] = list(failed)
+    for k, err in failed.items():
+        log(f"{k}: {err}")
     done = {r["id"] for r in records}
     wanted = source.ids()
     todo = [k for k in dataset.ids if (wanted is None or k in wanted) and k not in done]
     if done:
         log(f"resuming: {len(done)} assemblies already in {results_path}, {len(todo)} to go")
-    failed: dict[str, str] = {}
-    input_errors: list[str] = []
+    digests: dict[str, str] = {}
 
     def jobs() -> Iterator[tuple]:
         for k in todo:
@@ -189,15 +224,17 @@ def run_evaluation(
                 bar.update(1)
                 continue
             if pred is not None:
+                digests[k] = assembly_digest(asm)
                 yield asm, pred, options
 
+    settings = TaskSettings(judge, None if hull_cache is None else str(hull_cache), task_timeout)
     bar = tqdm(total=len(todo), desc="evaluate", unit="asm", disable=not progress, file=sys.stderr)
     if ray_address is not None:
-        results = run_ray(jobs(), judge, ray_address, workers)
+        results = run_ray(jobs(), settings, ray_address, workers)
     elif workers > 1 or (isolate if isolate is not None else options.physics and judge is None):
-        results = run_pool(jobs(), judge, workers)
+        results = run_pool(jobs(), settings, workers)
     else:
-        results = run_serial(jobs(), judge)
+        results = run_serial(jobs(), settings)
     try:
         for asm_id, result, err in results:
             if err is not None:
@@ -205,6 +242,7 @@ def run_evaluation(
                 log(f"{asm_id}: failed: {err}")
             else:
                 rec, details = result
+                rec = {**rec, DIGEST_KEY: digests.pop(asm_id)}
                 if details is not None:
                     atomic_io.append_jsonl(out / DETAILS, details)
                 atomic_io.append_jsonl(results_path, rec)
@@ -213,8 +251,8 @@ def run_evaluation(
     finally:
         bar.close()
         results.close()
-        _write_summary(out, dataset, records, run, options, len(skipped), failed)
-    return {**json.loads((out / SUMMARY).read_text(encoding="utf-8")), "input_errors": input_errors}
+        summary = _write_summary(out, dataset, records, run, options, len(skipped), failed)
+    return {**summary, "input_errors": input_errors}
 
 
 def _write_summary(
@@ -225,7 +263,7 @@ def _write_summary(
     options: EvalOptions,
     n_skipped: int,
     failed: dict[str, str],
-) -> None:
+) -> dict[str, Any]:
     rank = {k: i for i, k in enumerate(dataset.ids)}
     # Dataset order, not completion order: the means are then bit-identical across worker counts.
     records = sorted(records, key=lambda r: rank.get(r["id"], len(rank)))
@@ -239,9 +277,5 @@ def _write_summary(
         "complete": not failed and n_skipped + len(records) == len(dataset),
         **summarize(records),
     }
-    write_summary_files(out, summary, records)
+    return write_summary_files(out, summary, records)
 
-
-def default_workers() -> int:
-    """A sensible ``--workers`` default: the CPUs this process may use."""
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)

@@ -14,7 +14,9 @@ Output folder (DESIGN "File contracts")::
       predictions.json  a copy of the predictions file (file sources only; the report reads it)
 
 Record: ``{"id", "category", "n_parts", "geometry": {"scd", "pa", "sr", "kt", "part_cd"},
-"physics": {"prediction": P, "ground_truth": P}}`` with ``"physics": null`` under ``--no-physics``.
+"physics": {"prediction": P, "ground_truth": P}, "assembly_sha256"}`` with ``"physics": null``
+under ``--no-physics``; ``assembly_sha256`` identifies the assembly the record was computed from
+(:mod:`~assembly_sim.evaluation.fingerprint`).
 
 This module and :mod:`~assembly_sim.evaluation.summary` are all a reader of results needs (the
 report imports nothing else of the evaluation); neither imports the physics.
@@ -146,8 +148,11 @@ def csv_text(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def write_summary_files(out: Path, summary: dict[str, Any], records: list[dict]) -> None:
-    """Write ``summary.json``, ``summary.csv`` and ``results.csv`` (records in the order given)."""
-    atomic_io.write_json(out / SUMMARY, jsonable(summary))
+def write_summary_files(out: Path, summary: dict[str, Any], records: list[dict]) -> dict[str, Any]:
+    """Write ``summary.json``, ``summary.csv`` and ``results.csv`` (records in the order given);
+    returns the summary as written (plain JSON types)."""
+    summary = jsonable(summary)
+    atomic_io.write_json(out / SUMMARY, summary)
     atomic_io.write_text(out / "summary.csv", csv_text(summary_rows(summary)))
     atomic_io.write_text(out / "results.csv", csv_text([record_row(r) for r in records]))
+    return summary

@@ -1,9 +1,11 @@
 """Subprocess entry point that runs CoACD, isolated from the caller.
 
 CoACD can abort the whole process on a bad mesh, so :mod:`assembly_sim.physics.collision` runs it
-here: ``python -m assembly_sim.physics._coacd_worker IN.npz OUT_DIR PARAMS_JSON``. ``IN.npz`` holds
-meshes ``v0, f0, v1, f1, ...``; each result is written to ``OUT_DIR/<k>.npz`` as soon as it is
-done, so a crash on mesh k keeps the results before it.
+here: ``python -m assembly_sim.physics._coacd_worker IN.npz OUT_DIR PARAMS_JSON PARENT_PID``.
+``IN.npz`` holds meshes ``v0, f0, v1, f1, ...``; each result is written to ``OUT_DIR/<k>.npz`` as
+soon as it is done, so a crash on mesh k keeps the results before it. The process ignores SIGINT
+and dies with its parent (:func:`assembly_sim.interrupt.child_setup`): the parent decides when it
+stops. What it writes to stderr is shown by the parent when the decomposition fails.
 """
 
 from __future__ import annotations
@@ -37,4 +39,8 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    from assembly_sim.interrupt import child_setup
+
+    if len(sys.argv) > 4:
+        child_setup(int(sys.argv[4]))
+    sys.exit(main(sys.argv[1:4]))

@@ -3,12 +3,17 @@
 - :func:`decompose_mesh` / :func:`decompose_meshes`: a part mesh -> convex hulls. A mesh that is
   already convex (watertight, volume within 0.1 % of its convex hull's) skips CoACD and is its own
   hull; otherwise CoACD runs in a subprocess with a timeout (it can abort the process on a bad
-  mesh). A failure falls back to the mesh's convex hull with a warning, never an exception.
+  mesh). A failure falls back to the mesh's convex hull with a warning that says why (a timeout,
+  or how the subprocess died and the last line it wrote to stderr), never an exception.
 - :class:`HullCache`: hulls cached on disk under a key that hashes (mesh vertex and face bytes,
   CoACD parameters, cache format version). Entries are ``.npz`` (no pickle) written atomically,
   so worker processes can fill one cache at once; a corrupt or truncated entry (unreadable,
   wrong key, checksum mismatch) is recomputed. Next to each entry the cache writes the OBJ
-  PyBullet loads (one ``o`` group per hull).
+  PyBullet loads (one ``o`` group per hull). A fallback hull is used for the run that made it
+  (kept in memory) but never written to disk, so a later run tries CoACD again.
+
+The CoACD subprocess dies with the process that started it and is killed on SIGINT or SIGTERM
+(:mod:`assembly_sim.interrupt`): an interrupted decomposition leaves no process behind.
 
 Every hull is ``(V (k, 3) float64, F (m, 3) int64)`` in the part's canonical frame, faces wound
 outwards.
@@ -19,7 +24,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import threading
@@ -33,6 +37,7 @@ import numpy as np
 import trimesh
 
 from assembly_sim import atomic_io
+from assembly_sim.interrupt import ChildResult, run_child
 from assembly_sim.physics.shape import Hull, clean_hull, hulls_key, obj_text
 
 if TYPE_CHECKING:
@@ -90,8 +95,9 @@ def is_convex(vertices: np.ndarray, faces: np.ndarray, tol: float = CONVEX_TOLER
 
 def _run_coacd_subprocess(
     meshes: list[tuple[np.ndarray, np.ndarray]], params: dict[str, Any], timeout: float
-) -> list[list[Hull] | None]:
-    """CoACD on each mesh in one isolated subprocess; None for each mesh it did not finish."""
+) -> tuple[list[list[Hull] | None], ChildResult]:
+    """CoACD on each mesh in one isolated subprocess: per mesh its hulls, or None if it did not
+    finish; and how the subprocess ended."""
     results: list[list[Hull] | None] = [None] * len(meshes)
     with tempfile.TemporaryDirectory(prefix="assembly-sim-coacd-") as tmp:
         src = Path(tmp) / "in.npz"
@@ -100,11 +106,9 @@ def _run_coacd_subprocess(
             arrays[f"v{k}"] = np.asarray(v, dtype=np.float64)
             arrays[f"f{k}"] = np.asarray(f, dtype=np.int64)
         atomic_io.save_npz(src, **arrays)
-        cmd = [sys.executable, "-m", "assembly_sim.physics._coacd_worker", str(src), tmp, json.dumps(params)]
-        try:
-            subprocess.run(cmd, timeout=timeout, capture_output=True, check=False)
-        except subprocess.TimeoutExpired:
-            pass  # whatever finished before the timeout is kept
+        cmd = [sys.executable, "-m", "assembly_sim.physics._coacd_worker", str(src), tmp, json.dumps(params),
+               str(os.getpid())]
+        ended = run_child(cmd, timeout)  # after a timeout, whatever finished before it is kept
         for k in range(len(meshes)):
             out = Path(tmp) / f"{k}.npz"
             if not out.exists():
@@ -116,7 +120,7 @@ def _run_coacd_subprocess(
                 continue
             hulls = [c for c in (clean_hull(v) for v, _ in raw) if c is not None]
             results[k] = hulls or None
-    return results
+    return results, ended
 
 
 def decompose_meshes(
@@ -129,7 +133,8 @@ def decompose_meshes(
     Convex meshes are their own hull. The others go to CoACD together in one subprocess
     (``timeout`` seconds per mesh); if that subprocess dies, each unfinished mesh is retried
     alone so one bad mesh cannot cost the others; a mesh CoACD still fails on gets its convex
-    hull and a warning.
+    hull and a warning saying why. A stop request (:mod:`assembly_sim.interrupt`) raises
+    :class:`~assembly_sim.interrupt.Interrupted` instead of retrying.
 
     Returns:
         per mesh ``(hulls, method)``, method one of ``"convex"``, ``"coacd"``, ``"fallback"``.
@@ -143,16 +148,19 @@ def decompose_meshes(
         else:
             todo.append(k)
     if todo:
-        got = _run_coacd_subprocess([meshes[k] for k in todo], params, timeout * len(todo))
+        got, ended = _run_coacd_subprocess([meshes[k] for k in todo], params, timeout * len(todo))
+        why = {i: ended.reason(timeout * len(todo)) for i in range(len(todo)) if got[i] is None}
         if len(todo) > 1:
             for i, k in enumerate(todo):
                 if got[i] is None:
-                    got[i] = _run_coacd_subprocess([meshes[k]], params, timeout)[0]
+                    alone, ended = _run_coacd_subprocess([meshes[k]], params, timeout)
+                    got[i], why[i] = alone[0], ended.reason(timeout)
         for i, k in enumerate(todo):
             hulls = got[i]
             if hulls is None:
                 warnings.warn(
-                    f"CoACD failed on a mesh ({len(meshes[k][1])} faces); using its convex hull",
+                    f"CoACD failed on a mesh ({len(meshes[k][1])} faces): {why[i]}; using its convex "
+                    "hull for this run (not cached: a later run tries CoACD again)",
                     RuntimeWarning,
                     stacklevel=2,
                 )
@@ -243,6 +251,8 @@ class HullCache:
             with np.load(path, allow_pickle=False) as data:
                 if int(data["version"]) != CACHE_VERSION or str(data["key"]) != key:
                     return None
+                if str(data["method"]) == "fallback":  # written by an older version: retry CoACD
+                    return None
                 hulls = [
                     (np.asarray(data[f"v{h}"], np.float64), np.asarray(data[f"f{h}"], np.int64))
                     for h in range(int(data["count"]))
@@ -254,6 +264,8 @@ class HullCache:
         return hulls
 
     def _store(self, key: str, hulls: list[Hull], method: str) -> None:
+        if method == "fallback":
+            return  # a stand-in for this run only, never served as the real decomposition
         arrays: dict[str, np.ndarray] = {
             "version": np.array(CACHE_VERSION),
             "key": np.array(key),
