@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import time
 from pathlib import Path
 
@@ -15,7 +16,8 @@ from assembly_sim.datasets.folder import index_entry, save_assembly, write_index
 from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation import assess, pipeline
-from assembly_sim.evaluation.executors import CRASH_MESSAGE
+from assembly_sim.evaluation.executors import CRASH_MESSAGE, DEFAULT_TASK_TIMEOUT, timeout_message
+from assembly_sim.evaluation.fingerprint import assembly_digest
 from assembly_sim.evaluation.predictions import (
     FileSource,
     NoisySource,
@@ -25,6 +27,7 @@ from assembly_sim.evaluation.predictions import (
 )
 from assembly_sim.evaluation.results import read_details
 from assembly_sim.metrics import assembly_metrics
+from assembly_sim.physics.verdict import Verdict
 from tests.common import assert_close, box_stack, box_table
 
 NO_PHYSICS = assess.EvalOptions(physics=False)
@@ -34,19 +37,25 @@ FAKE_PHYSICS = assess.EvalOptions(physics=True, settle_seconds=0.5)
 def fake_judge(assembly, poses, settle_seconds):
     """A stand-in for the physics judge: a P record that depends on the poses (not physics)."""
     lift = float(np.max(np.abs(np.asarray(poses)[:, :3] - assembly.poses[:, :3])))
-    return {
-        "max_penetration_depth": lift,
-        "max_overlap_fraction": 0.0,
-        "interpenetrating_pairs": [[0, 1]] if lift > 0.005 else [],
-        "connected": True,
-        "rooted": lift < 0.005,
-        "welded_stable": True,
-        "free_stable": lift < 0.005,
-        "max_displacement": lift * settle_seconds,
-        "mean_displacement": lift * settle_seconds / 2,
-        "max_rotation_deg": 0.0,
-        "displaced_parts": [0] if lift > 0.005 else [],
-    }
+    return Verdict(
+        plausible=lift < 0.005,
+        max_penetration_depth=lift,
+        max_overlap_fraction=0.0,
+        interpenetrating_pairs=[[0, 1]] if lift > 0.005 else [],
+        new_interpenetrating_pairs=[[0, 1]] if lift > 0.005 else [],
+        connected=True,
+        rooted=lift < 0.005,
+        jointed_stable=lift < 0.005,
+        joint_utilisation=0.1,
+        unsupported_parts=[0] if lift > 0.005 else [],
+        contact_area=0.01,
+        welded_stable=True,
+        free_stable=lift < 0.005,
+        max_displacement=lift * settle_seconds,
+        mean_displacement=lift * settle_seconds / 2,
+        max_rotation_deg=0.0,
+        displaced_parts=[0] if lift > 0.005 else [],
+    ).record()
 
 
 def failing_judge(assembly, poses, settle_seconds):
@@ -378,6 +387,50 @@ def test_different_run_in_same_folder_is_refused_unless_overwrite(ds, tmp_path):
     assert run["predictions"] == "noisy:0.05:seed=0" and run["options"]["physics"] is False
 
 
+def test_resume_on_a_regenerated_dataset_is_refused_not_mixed(tmp_path, capsys):
+    # The same ids with other content (generate --max-parts 20, then 4): the old records are not kept.
+    data, out = tmp_path / "data", tmp_path / "ev"
+    argv = ["evaluate", str(data), "--predictions", "gt", "--no-physics", "--out", str(out), "--no-progress"]
+    assert main(["generate", "--count", "3", "--out", str(data), "--no-progress"]) == 0
+    assert main(argv) == 0
+    before = (out / "results.jsonl").read_bytes()
+    shutil.rmtree(data)
+    assert main(["generate", "--count", "3", "--max-parts", "4", "--out", str(data), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "other data" in err[0] and "'chair_000000'" in err[0] and "--overwrite" in err[0]
+    assert (out / "results.jsonl").read_bytes() == before
+    assert main([*argv, "--overwrite"]) == 0
+    assert all(r["n_parts"] <= 4 for r in read_records(out).values())
+
+
+def test_resume_checks_each_finished_assembly_and_keeps_an_unreadable_ones_record(tmp_path):
+    root = tmp_path / "data"
+    asms = [box_stack(2), box_stack(3)]
+    for a in asms:
+        save_assembly(a, root / a.id)
+    write_index(root, [index_entry(a, a.id) for a in asms])
+    out = tmp_path / "ev"
+    pipeline.run_evaluation(load_dataset(root), open_source("gt"), out, NO_PHYSICS, progress=False)
+    rec = read_records(out)["stack2"]
+    assert rec["assembly_sha256"] == assembly_digest(load_dataset(root).get("stack2"))
+    # A pose changed by 1e-9: another assembly as far as its record goes.
+    meta = json.loads((root / "stack3" / "assembly.json").read_text())
+    meta["poses"][0][0] += 1e-9
+    (root / "stack3" / "assembly.json").write_text(json.dumps(meta))
+    with pytest.raises(UserError, match="'stack3' changed since"):
+        pipeline.run_evaluation(load_dataset(root), open_source("gt"), out, NO_PHYSICS, progress=False)
+    meta["poses"][0][0] -= 1e-9
+    (root / "stack3" / "assembly.json").write_text(json.dumps(meta))
+    (root / "stack2" / "points.npy").write_bytes(b"cut")  # finished, then broken: named, record kept
+    logs = []
+    summary = pipeline.run_evaluation(load_dataset(root), open_source("gt"), out, NO_PHYSICS, progress=False,
+                                      log=logs.append)
+    assert summary["input_errors"] == ["stack2"] and "points.npy" in summary["failed"]["stack2"]
+    assert summary["n_evaluated"] == 2 and any("points.npy" in m for m in logs)
+
+
 def test_results_without_run_json_are_refused(ds, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
@@ -413,8 +466,34 @@ def test_process_pool_gives_the_serial_results(ds, tmp_path):
     assert serial["overall"] == pooled["overall"]
 
 
+def hanging_judge(assembly, poses, settle_seconds):
+    """A judge stuck in a call on ``stack2`` (as a native call can hang), fine on the others."""
+    if assembly.id == "stack2":
+        time.sleep(30)
+    return fake_judge(assembly, poses, settle_seconds)
+
+
+def test_a_hung_task_times_out_alone_and_the_run_goes_on(ds, tmp_path):
+    summary = pipeline.run_evaluation(
+        ds, open_source("gt"), tmp_path / "out", FAKE_PHYSICS, judge=hanging_judge, isolate=True,
+        task_timeout=2.0, progress=False, log=lambda m: None,
+    )
+    assert summary["failed"] == {"stack2": timeout_message(2.0)}
+    assert set(read_records(tmp_path / "out")) == {"box_table", "stack3"}  # done by the replacement worker
+    assert summary["input_errors"] == []
+
+
+def test_task_timeout_option_and_its_documented_default():
+    from assembly_sim.cli import build_parser
+
+    args = build_parser().parse_args(["evaluate", "d", "--predictions", "gt", "--out", "o"])
+    assert args.task_timeout == DEFAULT_TASK_TIMEOUT
+    with pytest.raises(UserError, match="--task-timeout"):
+        pipeline.run_evaluation(None, open_source("gt"), "o", NO_PHYSICS, task_timeout=float("nan"))
+
+
 def test_ray_local_gives_the_serial_results(ds, tmp_path):
-    ray = pytest.importorskip("ray")
+    import ray
     t0 = time.perf_counter()
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
@@ -436,11 +515,33 @@ def test_ray_local_gives_the_serial_results(ds, tmp_path):
             progress=False,
         )
         assert ray.is_initialized()  # an instance the caller started is left running
+
+        def hanging_local_judge(assembly, poses, settle_seconds):
+            if assembly.id == "stack2":
+                time.sleep(30)
+            return local_judge(assembly, poses, settle_seconds)
+
+        summary = pipeline.run_evaluation(
+            ds, NoisySource(0.02), tmp_path / "hung", options, judge=hanging_local_judge, ray_address="local",
+            task_timeout=3.0, progress=False, log=lambda m: None,
+        )
+        assert summary["failed"] == {"stack2": timeout_message(3.0)}
+        assert set(read_records(tmp_path / "hung")) == {"box_table", "stack3"}
     finally:
         ray.shutdown()
     pipeline.run_evaluation(ds, NoisySource(0.02), tmp_path / "s", options, judge=local_judge, progress=False)
     assert _strip(read_records(tmp_path / "r")) == _strip(read_records(tmp_path / "s"))
     print(f"ray round trip {time.perf_counter() - t0:.1f} s")
+
+
+def test_cli_ray_local_starts_and_stops_its_own_instance(dataset_root, tmp_path, capsys):
+    import ray
+
+    argv = ["evaluate", str(dataset_root), "--predictions", "noisy:0.02", "--no-physics", "--no-progress"]
+    assert main([*argv, "--ray", "local", "--workers", "1", "--out", str(tmp_path / "r")]) == 0
+    assert not ray.is_initialized()
+    assert main([*argv, "--out", str(tmp_path / "s")]) == 0  # the same, in this process
+    assert _strip(read_records(tmp_path / "r")) == _strip(read_records(tmp_path / "s"))
 
 
 def test_evaluate_assembly_rejects_nothing_silently(ds):
