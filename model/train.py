@@ -10,17 +10,14 @@ loop of one stage), :mod:`model.steps` (each stage's loss and validation),
 :mod:`model.distributed` (``torchrun``: DistributedDataParallel, one process per GPU, or gloo
 on CPU). This module runs the stages in order.
 
-An interrupted run (SIGINT or SIGTERM, or a crash) keeps every finished epoch and resumes with
-``--resume``; since each epoch reseeds every random source from ``(seed, stage, epoch)``, it
-produces exactly the weights an uninterrupted run would.
+An interrupted run keeps every finished epoch and resumes with ``--resume``; since each epoch
+reseeds every random source from ``(seed, stage, epoch)``, it produces exactly the weights an
+uninterrupted run would. (The CLI turns SIGINT and SIGTERM into a ``KeyboardInterrupt``,
+:mod:`assembly_sim.interrupt`, which ends training between two operations.)
 """
 
 from __future__ import annotations
 
-import signal
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,27 +56,6 @@ class TrainingSummary:
     checkpoint: str | None = None
 
 
-def _raise_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
-@contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM stops training like Ctrl-C: a :class:`KeyboardInterrupt` between two operations.
-
-    Without it SIGTERM kills the process at once; with it the unwinding closes the DataLoader's
-    workers and the command reports the kept work. Only the main thread can set handlers.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def run_training(
     config: str | Path | None,
     data: str | Path,
@@ -105,25 +81,6 @@ def run_training(
     Returns:
         The stages trained and the checkpoint written.
     """
-    with _sigterm_interrupts():
-        return _run_training(
-            config, data, out, resume, stage, cache, device, overrides, progress, threads, stop_after_epochs
-        )
-
-
-def _run_training(
-    config: str | Path | None,
-    data: str | Path,
-    out: str | Path,
-    resume: bool,
-    stage: str,
-    cache: str | Path | None,
-    device: str | None,
-    overrides: list[str] | None,
-    progress: bool,
-    threads: int | None,
-    stop_after_epochs: int | None,
-) -> TrainingSummary:
     from assembly_sim.datasets.opener import load_dataset
 
     wanted = parse_stages(stage)

@@ -137,8 +137,8 @@ def test_torchrun_two_processes(box_data, tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_stops_training_keeps_finished_epochs_and_resume_is_exact(box_data, tmp_path, sig):
-    """A real signal to ``assembly-sim train``: it stops within seconds, keeping every finished
-    epoch, and a resumed run gives the weights of a run that was never interrupted."""
+    """A real signal to ``assembly-sim train``: it stops within seconds (exit 128 + signal),
+    keeping every finished epoch, and a resumed run gives the weights of a run never interrupted."""
     long = ["order_train.epochs=400"]  # far more than can finish before the signal
     # One thread everywhere, as the command's --threads 1: float sums depend on the thread count.
     kw = dict(cache=tmp_path / "cache", progress=False, overrides=long, threads=1)
@@ -165,7 +165,7 @@ def _signal_then_resume(box_data, tmp_path, sig, long, kw):
     sent = time.monotonic()
     _, err = proc.communicate(timeout=60)
     stopped_in = time.monotonic() - sent
-    assert proc.returncode == 130, err[-2000:]
+    assert proc.returncode == 128 + sig, err[-2000:]
     assert "interrupted; finished work is kept" in err and "Traceback" not in err
     assert stopped_in < 5.0, stopped_in
     done = load_state(state)["epoch"]
