@@ -589,7 +589,7 @@ def test_rollout_bad_input(data, tmp_path, capsys):
     path.write_text(json.dumps(preds))
     base = ["rollout", "--agent", "manual-pa", "--predictions", path, "--dataset", data, "--episodes", "3",
             "--no-physics", "--no-progress"]
-    assert_one_line_error(*run(capsys, *base), str(path), "stack3", "3 finite")
+    assert_one_line_error(*run(capsys, *base), str(path), "stack3", "has 3 parts")
     path.write_text(json.dumps({"elsewhere": preds["stack2"]}))
     assert_one_line_error(*run(capsys, *base), str(path), "has a prediction")
     common = ["rollout", "--episodes", "1", "--no-physics", "--no-progress"]
