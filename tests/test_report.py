@@ -37,8 +37,14 @@ def judge_with_poses(assembly, poses, settle_seconds):
         "max_penetration_depth": 0.0 if is_gt else 0.02,
         "max_overlap_fraction": 0.0,
         "interpenetrating_pairs": [] if is_gt else [[0, top]] if top else [[0, 1]],
+        "new_interpenetrating_pairs": [] if is_gt else [[0, top]] if top else [[0, 1]],
+        "plausible": is_gt,
         "connected": True,
         "rooted": True,
+        "jointed_stable": is_gt,
+        "joint_utilisation": 0.2 if is_gt else None,
+        "unsupported_parts": [] if is_gt else [top],
+        "contact_area": 0.05,
         "welded_stable": True,
         "free_stable": is_gt,
         "max_displacement": 0.0 if is_gt else 0.1,
@@ -47,6 +53,7 @@ def judge_with_poses(assembly, poses, settle_seconds):
         "displaced_parts": [] if is_gt else [top],
         "start_poses": poses.tolist(),
         "final_poses_free": final.tolist(),
+        "final_poses_welded": final.tolist(),
         "exploded": False,
     }
 
@@ -102,7 +109,7 @@ def test_report_files_and_summary_match_the_evaluation(evaluated):
     assert len(images) == 7
     assert "report_files" not in text and 'src="http' not in text
     pictures = data["pictures"]
-    assert len(pictures) == 3 and all(p["interpenetrating"] and p["displaced"] for p in pictures)
+    assert len(pictures) == 3 and all(p["interpenetrating"] and p["unsupported"] for p in pictures)
     assert len(data["assemblies"]) == 3
     # The summary table shows the overall PA.
     assert f"{summary['overall']['geometry']['pa']:.3f}" in text
@@ -178,9 +185,11 @@ def test_cli_report(evaluated, capsys):
 
 
 def test_offending_parts():
-    rec = {"physics": {"prediction": {"interpenetrating_pairs": [[3, 1], [1, 2]], "displaced_parts": [4, 0]}}}
-    assert offending_parts(rec) == {"interpenetrating": [1, 2, 3], "displaced": [0, 4]}
-    assert offending_parts({"physics": None}) == {"interpenetrating": [], "displaced": []}
+    pred = {"interpenetrating_pairs": [[3, 1], [1, 2], [4, 5]],
+            "new_interpenetrating_pairs": [[3, 1], [1, 2]], "unsupported_parts": [4, 0]}
+    rec = {"physics": {"prediction": pred}}
+    assert offending_parts(rec) == {"interpenetrating": [1, 2, 3], "unsupported": [0, 4]}
+    assert offending_parts({"physics": None}) == {"interpenetrating": [], "unsupported": []}
 
 
 # ---------------------------------------------------------------- figures

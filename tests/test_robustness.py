@@ -29,13 +29,12 @@ from assembly_sim.evaluation.executors import CRASH_MESSAGE
 from assembly_sim.evaluation.predictions import open_source
 from assembly_sim.evaluation.summary import record_row
 from assembly_sim.manual import writing as manual_writing
+from assembly_sim.physics.verdict import Verdict
 from tests.common import box_stack, box_table
 
-P_RECORD = {
-    "max_penetration_depth": 0.0, "max_overlap_fraction": 0.0, "interpenetrating_pairs": [],
-    "connected": True, "rooted": True, "welded_stable": True, "free_stable": True,
-    "max_displacement": 0.0, "mean_displacement": 0.0, "max_rotation_deg": 0.0, "displaced_parts": [],
-}
+P_RECORD = Verdict(plausible=True, connected=True, rooted=True, jointed_stable=True, joint_utilisation=0.0,
+                   welded_stable=True, free_stable=True, max_displacement=0.0, mean_displacement=0.0,
+                   max_rotation_deg=0.0).record()
 
 
 # ---------------------------------------------------------------------------------- helpers

@@ -11,11 +11,17 @@ from typing import Any
 import numpy as np
 
 from assembly_sim.metrics.assembly_metrics import aggregate
-from assembly_sim.physics.record import RECORD_KEYS
+from assembly_sim.physics.verdict import RECORD_KEYS, SUMMARY_KINDS
 
-# Physics figures of a P record that summary.json averages (booleans average to rates): all but
-# the lists of part indices.
-P_MEAN_KEYS = tuple(k for k in RECORD_KEYS if k not in ("interpenetrating_pairs", "displaced_parts"))
+# Lists of pairs or parts summarise as the fraction of assemblies having any ("interpenetrating",
+# "new_interpenetrating", ...), every other figure as its mean (booleans average to rates).
+LIST_RATES = {
+    "interpenetrating_pairs": "interpenetrating",
+    "new_interpenetrating_pairs": "new_interpenetrating",
+    "unsupported_parts": "unsupported",
+    "displaced_parts": "displaced",
+}
+P_MEAN_KEYS = tuple(k for k in RECORD_KEYS if SUMMARY_KINDS[k] != "count")
 
 
 def _mean(values: list[Any]) -> float | None:
@@ -26,14 +32,15 @@ def _mean(values: list[Any]) -> float | None:
 def physics_stats(records: list[dict], which: str) -> dict[str, Any] | None:
     """Means of the P records ``which`` ("prediction" or "ground_truth") over ``records``.
 
-    Adds ``interpenetrating`` (the fraction of assemblies with at least one interpenetrating pair)
-    and ``displaced_fraction`` (the mean fraction of parts displaced in free settling).
+    Each list key gives the fraction of assemblies where it is not empty (:data:`LIST_RATES`),
+    and ``displaced_fraction`` is the mean fraction of parts displaced in free settling.
     """
     ps = [r["physics"][which] for r in records if r.get("physics")]
     if not ps:
         return None
     out: dict[str, Any] = {"n": len(ps)}
-    out["interpenetrating"] = _mean([bool(p.get("interpenetrating_pairs")) for p in ps])
+    for key, name in LIST_RATES.items():
+        out[name] = _mean([bool(p.get(key)) for p in ps])
     for k in P_MEAN_KEYS:
         out[k] = _mean([p.get(k) for p in ps])
     n_parts = [r["n_parts"] for r in records if r.get("physics")]
@@ -64,12 +71,14 @@ def summarize(records: list[dict]) -> dict[str, Any]:
 
 
 TABLE_PHYSICS = (
+    "plausible",
+    "new_interpenetrating",
     "interpenetrating",
-    "welded_stable",
-    "free_stable",
+    "jointed_stable",
     "connected",
     "rooted",
-    "mean_displacement",
+    "welded_stable",
+    "free_stable",
     "max_penetration_depth",
 )
 
@@ -101,10 +110,11 @@ def record_row(rec: dict[str, Any]) -> dict[str, Any]:
     row["max_part_cd"] = None if not cds or None in cds else max(cds)
     for which, tag in (("prediction", "pred"), ("ground_truth", "gt")):
         p = (rec.get("physics") or {}).get(which) or {}
-        row[f"{tag}_n_interpenetrating_pairs"] = len(p["interpenetrating_pairs"]) if p else None
-        for k in P_MEAN_KEYS:
-            row[f"{tag}_{k}"] = p.get(k)
-        row[f"{tag}_n_displaced"] = len(p.get("displaced_parts") or []) if p else None
+        for k in RECORD_KEYS:
+            if SUMMARY_KINDS[k] == "count":
+                row[f"{tag}_n_{k}"] = len(p.get(k) or []) if p else None
+            else:
+                row[f"{tag}_{k}"] = p.get(k)
     return row
 
 
@@ -118,14 +128,18 @@ def format_summary(summary: dict[str, Any]) -> str:
         "pa",
         "sr",
         "kt",
-        "pred_interpenetrating",
-        "gt_interpenetrating",
+        "pred_plausible",
+        "gt_plausible",
+        "pred_new_interpenetrating",
+        "pred_jointed_stable",
+        "gt_jointed_stable",
         "pred_welded_stable",
         "gt_welded_stable",
         "pred_free_stable",
         "gt_free_stable",
     ]
-    head = ["", "n", "SCD", "PA", "SR", "KT", "pen", "pen(gt)", "weld", "weld(gt)", "free", "free(gt)"]
+    head = ["", "n", "SCD", "PA", "SR", "KT", "plaus", "plaus(gt)", "new pen", "joint", "joint(gt)",
+            "weld", "weld(gt)", "free", "free(gt)"]
 
     def fmt(v: Any) -> str:
         if v is None:

@@ -1,127 +1,301 @@
-"""One call that judges an assembly physically: the physics record P of DESIGN.md.
+"""The physics judge: one object, built from a :class:`~assembly_sim.physics.config.PhysicsConfig`,
+that turns a posed assembly into a :class:`~assembly_sim.physics.verdict.Verdict`.
 
-:func:`judge_assembly` lowers the posed assembly as a whole onto the ground, checks every part
-pair for interpenetration, builds the contact graph, and settles the parts twice (welded, free),
-returning plain JSON types. One proximity query serves both the interpenetration check and the
-contact graph; one PyBullet client serves both settling runs.
+What it does, in order (DESIGN "Physics validation"):
+
+1. lowers the posed assembly as a whole so its lowest surface point is on the floor z = 0;
+2. measures every pair of part surfaces (:mod:`~assembly_sim.physics.surface_query`):
+   penetration depth, overlap volume, contact and face-contact area, floor contact;
+3. interpenetration: a pair deeper than ``depth_threshold`` or overlapping more than
+   ``overlap_threshold``; it is *new* unless the reference explains it: the ground truth's own
+   pair of the same parts overlapping as much, within those thresholds (a dowel in its hole);
+   the ground truth's own pairs are the product's joints; an assembly judged without a
+   reference has its pairs explained when they reach no deeper than ``joint_depth``;
+4. the contact graph: connected, rooted;
+5. jointed stability by static equilibrium (:mod:`~assembly_sim.physics.statics`);
+6. welded and free settling in PyBullet on the collision hulls (when those modes are asked for);
+   a new interpenetration is no joint: it is neither welded nor holds in the jointed mode;
+7. ``plausible``: no new interpenetrating pair, connected, rooted, jointed-stable.
+
+The surfaces come from the parts' own meshes (memoised per process), the hulls from a
+:class:`~assembly_sim.physics.collision.HullCache`; one PyBullet client serves every settling run.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from assembly_sim import pose as P
-from assembly_sim.physics.collision import HullCache
-from assembly_sim.physics.contact import graph_from_proximity
-from assembly_sim.physics.interpenetration import penetration_from_proximity
-from assembly_sim.physics.proximity import DEFAULT_MARGIN, proximity
-from assembly_sim.physics.scene import PhysicsScene
-from assembly_sim.physics.shape import Hull, part_shapes
-from assembly_sim.physics.stability import lower_to_ground, settle
+from assembly_sim.physics.config import GRAVITY, PhysicsConfig
+from assembly_sim.physics.contact import components
+from assembly_sim.physics.shape import DENSITY, Hull, part_shapes
+from assembly_sim.physics.statics import static_equilibrium
+from assembly_sim.physics.surface import PartSurface, part_surface
+from assembly_sim.physics.surface_query import _COS, SurfaceQuery, surface_query
+from assembly_sim.physics.verdict import Verdict
 
 if TYPE_CHECKING:
     from assembly_sim.assembly import Assembly
+    from assembly_sim.physics.collision import HullCache
+    from assembly_sim.physics.scene import PhysicsScene
 
 
-def judge_poses(
-    hulls_per_part: list[list[Hull]],
-    poses: np.ndarray,
-    settle_seconds: float = 2.0,
-    scene: PhysicsScene | None = None,
-    obj_dir: str | None = None,
-    fast: bool = False,
-) -> dict[str, Any]:
-    """The physics record of parts given by their hulls, posed by ``poses`` ``(N, 7)`` (wxyz, world).
+def assembly_surfaces(assembly: Assembly) -> list[PartSurface]:
+    """The surface of every part of ``assembly`` (memoised)."""
+    return [part_surface(p.vertices, p.faces) for p in assembly.parts]
 
-    See :func:`judge_assembly` for the record's keys and ``fast``.
+
+class Judge:
+    """Judges posed assemblies physically.
+
+    Args:
+        config: the physics settings (default :class:`PhysicsConfig`).
+        cache: hull cache for the settling modes (default: :class:`HullCache` at its default root).
+        scene: a :class:`~assembly_sim.physics.scene.PhysicsScene` to settle in (default: one of
+            its own, created when first needed; :meth:`close` closes it).
     """
-    poses = np.asarray(poses, dtype=np.float64)
-    problem = P.validate_poses(poses, len(hulls_per_part), unit_tol=1e-2)
-    if problem:
-        raise ValueError(problem)
-    poses = np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
-    shapes = part_shapes(hulls_per_part)
-    lowered = lower_to_ground(shapes, poses)
-    prox = proximity(shapes, lowered, margin=DEFAULT_MARGIN)
-    pen = penetration_from_proximity(shapes, prox)
-    graph = graph_from_proximity(prox)
-    own = scene is None
-    scene = PhysicsScene(obj_dir) if own else scene
-    try:
-        welded = settle(
-            hulls_per_part, lowered, "welded", settle_seconds, weld_pairs=graph.edges, scene=scene,
-            stop_when_displaced=fast,
+
+    def __init__(
+        self,
+        config: PhysicsConfig | None = None,
+        cache: HullCache | None = None,
+        scene: PhysicsScene | None = None,
+    ) -> None:
+        self.config = config or PhysicsConfig()
+        self._cache = cache
+        self._scene = scene
+        self._own_scene = scene is None
+
+    @property
+    def simulates(self) -> bool:
+        """Whether a settling mode (welded, free) is asked for: those need collision hulls."""
+        return "welded" in self.config.modes or "free" in self.config.modes
+
+    @property
+    def cache(self) -> HullCache:
+        """The hull cache (created on first use)."""
+        if self._cache is None:
+            from assembly_sim.physics.collision import HullCache
+
+            self._cache = HullCache()
+        return self._cache
+
+    @property
+    def scene(self) -> PhysicsScene:
+        """The PyBullet scene settling runs use (created on first use)."""
+        if self._scene is None:
+            from assembly_sim.physics.scene import PhysicsScene
+
+            self._scene = PhysicsScene(self.cache.obj_dir, config=self.config)
+        return self._scene
+
+    def close(self) -> None:
+        """Close the scene this judge created."""
+        if self._own_scene and self._scene is not None:
+            self._scene.close()
+            self._scene = None
+
+    def __call__(
+        self, assembly: Assembly, poses: np.ndarray | None = None, reference: Verdict | None = None
+    ) -> Verdict:
+        """The verdict on ``assembly`` posed by ``poses`` ``(N, 7)`` (default: its ground truth).
+
+        ``reference``: the verdict on the ground truth of the same assembly; its own overlaps
+        are not new interpenetrations of ``poses``. The ground truth is its own reference: its
+        overlaps are the product's joints (reported, never new).
+        """
+        hulls = self.cache.assembly_hulls(assembly) if self.simulates else None
+        if poses is None:
+            return self.judge_parts(assembly_surfaces(assembly), assembly.poses, hulls, own_reference=True)
+        return self.judge_parts(assembly_surfaces(assembly), poses, hulls, reference)
+
+    def judge_parts(
+        self,
+        surfaces: list[PartSurface],
+        poses: np.ndarray,
+        hulls: list[list[Hull]] | None = None,
+        reference: Verdict | None = None,
+        indices: list[int] | None = None,
+        own_reference: bool = False,
+    ) -> Verdict:
+        """The verdict on the parts ``indices`` (default all) given by their surfaces and hulls.
+
+        Args:
+            surfaces: per part its :class:`PartSurface` (canonical frame).
+            poses: ``(N, 7)`` world poses (wxyz); unit quaternions within 1e-2.
+            hulls: per part its collision hulls (needed by the settling modes).
+            reference: verdict on the ground truth (same part indices).
+            indices: the parts present (an env's placed parts); others are ignored.
+            own_reference: these are the ground-truth poses: no overlap is new.
+        """
+        cfg = self.config
+        n = len(surfaces)
+        poses = np.asarray(poses, dtype=np.float64)
+        problem = P.validate_poses(poses, n, unit_tol=1e-2)
+        if problem:
+            raise ValueError(problem)
+        poses = np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
+        idx = sorted(int(i) for i in (range(n) if indices is None else indices))
+        lowered = poses.copy()
+        lowest = min(float((surfaces[i].vertices @ P.quat_to_matrix(poses[i, 3:])[2]).min() + poses[i, 2])
+                     for i in idx)
+        lowered[:, 2] -= lowest
+        query = surface_query(surfaces, lowered, idx, cfg.contact_distance, cfg.ground_distance)
+        v = Verdict(lowered_by=float(lowest), start_poses=lowered.tolist())
+        self._interpenetration(v, query, reference, own_reference)
+        self._contacts(v, query)
+        if "jointed" in cfg.modes:
+            self._jointed(v, surfaces, lowered, query, idx)
+        if self.simulates:
+            if hulls is None:
+                raise ValueError("the welded and free modes need the parts' collision hulls")
+            self._settle(v, hulls, lowered, idx)
+        v.plausible = bool(
+            not v.new_interpenetrating_pairs and v.connected and v.rooted and v.jointed_stable is not False
+            and "jointed" in cfg.modes
         )
-        free = settle(hulls_per_part, lowered, "free", settle_seconds, scene=scene, stop_when_displaced=fast)
-    finally:
-        if own:
-            scene.close()
-    return {
-        "max_penetration_depth": float(pen.max_depth),
-        "max_overlap_fraction": float(pen.max_overlap_fraction),
-        "interpenetrating_pairs": [[int(i), int(j)] for i, j in pen.pairs],
-        "connected": bool(graph.connected),
-        "rooted": bool(graph.rooted),
-        "welded_stable": bool(welded.stable),
-        "free_stable": bool(free.stable),
-        "max_displacement": float(free.displacement.max()),
-        "mean_displacement": float(free.displacement.mean()),
-        "max_rotation_deg": float(free.rotation_deg.max()),
-        "displaced_parts": free.displaced_parts,
-        # Extra keys: what the report and the env use beyond the record P.
-        "exploded": bool(welded.exploded or free.exploded),
-        "free_exploded": bool(free.exploded),
-        "welded_exploded": bool(welded.exploded),
-        "welded_max_displacement": float(welded.displacement.max()),
-        "welded_max_rotation_deg": float(welded.rotation_deg.max()),
-        "welded_displaced_parts": welded.displaced_parts,
-        "welded_components": welded.groups,
-        "contact_edges": [[int(i), int(j)] for i, j in graph.edges],
-        "ground_parts": [int(i) for i in graph.ground],
-        "unrooted_parts": graph.unrooted,
-        "lowered_by": float(poses[0, 2] - lowered[0, 2]),
-        "start_poses": lowered.tolist(),
-        "final_poses_free": free.final_poses.tolist(),
-        "final_poses_welded": welded.final_poses.tolist(),
-        "settle_steps_free": int(free.steps),
-        "settle_steps_welded": int(welded.steps),
-        "free_truncated": bool(fast and not free.stable),
-        "welded_truncated": bool(fast and not welded.stable),
-    }
+        return v
+
+    def _interpenetration(
+        self, v: Verdict, query: SurfaceQuery, reference: Verdict | None, own_reference: bool
+    ) -> None:
+        cfg = self.config
+        for (i, j), g in sorted(query.pairs.items()):
+            if g.depth <= 0.0 and g.overlap_fraction <= 0.0:
+                continue
+            v.overlaps.append([i, j, g.depth, g.overlap_fraction])
+            if not (g.depth > cfg.depth_threshold or g.overlap_fraction > cfg.overlap_threshold):
+                continue
+            v.interpenetrating_pairs.append([i, j])
+            if own_reference:
+                new = False
+            elif reference is not None:
+                ref_depth, ref_fraction = reference.overlap_of(i, j)
+                new = (g.depth > ref_depth + cfg.depth_threshold
+                       or g.overlap_fraction > ref_fraction + cfg.overlap_threshold)
+            else:
+                new = g.depth > cfg.joint_depth
+            if new:
+                v.new_interpenetrating_pairs.append([i, j])
+        v.max_penetration_depth = max((o[2] for o in v.overlaps), default=0.0)
+        v.max_overlap_fraction = max((o[3] for o in v.overlaps), default=0.0)
+
+    def _contacts(self, v: Verdict, query: SurfaceQuery) -> None:
+        cfg = self.config
+        edges = sorted(query.pairs)
+        v.contact_edges = [list(e) for e in edges]
+        bad = _pairs(v.new_interpenetrating_pairs)  # an impossible overlap is no joint
+        v.face_contacts = [[i, j, g.contact_area] for (i, j), g in sorted(query.pairs.items())
+                           if g.contact_area > 0 and (i, j) not in bad]
+        v.contact_area = float(sum(c[2] for c in v.face_contacts))
+        v.ground_parts = [i for i in query.indices if query.lowest_z[i] <= cfg.ground_distance]
+        comps = components(list(query.indices), edges)
+        grounded = set(v.ground_parts)
+        v.unrooted_parts = sorted(k for c in comps if not grounded.intersection(c) for k in c)
+        v.connected = len(comps) <= 1
+        v.rooted = not v.unrooted_parts
+
+    def _jointed(
+        self, v: Verdict, surfaces: list[PartSurface], poses: np.ndarray, query: SurfaceQuery, idx: list[int]
+    ) -> None:
+        cfg = self.config
+        n = len(surfaces)
+        masses = np.zeros(n)
+        coms = np.zeros((n, 3))
+        up_area = np.zeros(n)
+        up_point = np.zeros((n, 3))
+        for i in idx:
+            s = surfaces[i]
+            rot = P.quat_to_matrix(poses[i, 3:])
+            masses[i] = DENSITY * s.volume
+            coms[i] = rot @ s.com + poses[i, :3]
+            up_area[i], up_point[i] = _upward_surface(s, rot, poses[i, :3], cfg.contact_distance)
+        total_weight = float(masses[idx].sum() * GRAVITY)
+        loads = np.zeros(n)
+        if up_area.sum() > 0:
+            loads = cfg.service_load * total_weight * up_area / up_area.sum()
+        bad = _pairs(v.new_interpenetrating_pairs)
+        joints = {pair: g.patch_i for pair, g in query.pairs.items()
+                  if g.patch_i is not None and pair not in bad}
+        res = static_equilibrium(masses, coms, loads, up_point, joints, query.ground, idx,
+                                 cfg.friction, cfg.joint_strength)
+        v.jointed_stable = res.stable
+        v.joint_utilisation = res.utilisation
+        v.unsupported_parts = res.unsupported
+
+    def _settle(self, v: Verdict, hulls: list[list[Hull]], poses: np.ndarray, idx: list[int]) -> None:
+        from assembly_sim.physics.stability import lower_to_ground, settle
+
+        cfg = self.config
+        # The hulls reach lower than the surface (CoACD grows a part a little): lower them onto
+        # the floor too, or the simulation starts by pushing the assembly up.
+        start = lower_to_ground(part_shapes(hulls), poses, idx)
+        kw = dict(seconds=cfg.settle_seconds, indices=idx, scene=self.scene, stop_when_displaced=cfg.fast,
+                  displacement_threshold=cfg.displacement_threshold,
+                  rotation_threshold_deg=cfg.rotation_threshold_deg)
+        if "welded" in cfg.modes:
+            bad = _pairs(v.new_interpenetrating_pairs)
+            welds = [pair for pair in _pairs(v.contact_edges) if pair not in bad]
+            welded = settle(hulls, start, "welded", weld_pairs=sorted(welds), **kw)
+            v.welded_stable = welded.stable
+            v.welded_exploded = welded.exploded
+            v.welded_max_displacement = float(welded.displacement[idx].max())
+            v.welded_max_rotation_deg = float(welded.rotation_deg[idx].max())
+            v.welded_displaced_parts = welded.displaced_parts
+            v.welded_components = welded.groups
+            v.final_poses_welded = welded.final_poses.tolist()
+            v.settle_steps_welded = welded.steps
+            v.welded_truncated = bool(cfg.fast and not welded.stable)
+        if "free" in cfg.modes:
+            free = settle(hulls, start, "free", **kw)
+            v.free_stable = free.stable
+            v.free_exploded = free.exploded
+            v.max_displacement = float(free.displacement[idx].max())
+            v.mean_displacement = float(free.displacement[idx].mean())
+            v.max_rotation_deg = float(free.rotation_deg[idx].max())
+            v.displaced_parts = free.displaced_parts
+            v.final_poses_free = free.final_poses.tolist()
+            v.settle_steps_free = free.steps
+            v.free_truncated = bool(cfg.fast and not free.stable)
+        v.exploded = bool(v.welded_exploded or v.free_exploded)
+
+
+def _pairs(pairs: list) -> set[tuple[int, int]]:
+    return {(int(p[0]), int(p[1])) for p in pairs}
+
+
+def _upward_surface(s: PartSurface, rot: np.ndarray, t: np.ndarray, eps: float) -> tuple[float, np.ndarray]:
+    """Area of a posed part's upward-facing surface and its centroid (world).
+
+    A sample faces up when its face is horizontal and just above it is outside the part; asking
+    the part itself (not the sign of the normal) keeps this right for badly wound open meshes.
+    """
+    nz = s.normals @ rot[2]
+    cand = (np.abs(nz) >= _COS) & (s.areas > 0.0)
+    if not cand.any():
+        return 0.0, rot @ s.com + t
+    pts = s.points[cand]
+    above = pts + eps * rot[2]  # world up, in the canonical frame
+    up = ~s.inside(above)
+    if not up.any():
+        return 0.0, rot @ s.com + t
+    areas = s.areas[cand][up]
+    centroid = np.average(pts[up], axis=0, weights=areas)
+    return float(areas.sum()), rot @ centroid + t
 
 
 def judge_assembly(
     assembly: Assembly,
     poses: np.ndarray | None = None,
+    config: PhysicsConfig | None = None,
     cache: HullCache | None = None,
-    settle_seconds: float = 2.0,
-    scene: PhysicsScene | None = None,
-    fast: bool = False,
-) -> dict[str, Any]:
-    """The physics record P of ``assembly`` posed by ``poses`` ``(N, 7)`` (default: ground truth).
-
-    Returns a dict of plain JSON types with the DESIGN.md keys
-    (:data:`~assembly_sim.physics.record.RECORD_KEYS`): ``max_penetration_depth``,
-    ``max_overlap_fraction``, ``interpenetrating_pairs`` ([[i, j], ...]),
-    ``connected``, ``rooted``, ``welded_stable``, ``free_stable``, and from free settling
-    ``max_displacement``, ``mean_displacement``, ``max_rotation_deg``, ``displaced_parts``; plus
-    extra keys: ``exploded`` (either run blew up), ``welded_*`` figures, ``contact_edges``,
-    ``ground_parts``, ``unrooted_parts``, ``lowered_by`` (how far the assembly was moved down),
-    ``start_poses``, ``final_poses_free``, ``final_poses_welded`` (``(N, 7)`` lists, world frame
-    after lowering) and the steps each run took.
-
-    Args:
-        cache: hull cache (default :class:`HullCache` at its default root).
-        settle_seconds: longest settling time of each run.
-        scene: a :class:`PhysicsScene` to reuse across calls (default: a temporary one).
-        fast: each settling run stops at its first displaced part (``stop_when_displaced``):
-            the flags are the same, but for an unstable run ``max_displacement``,
-            ``mean_displacement``, ``max_rotation_deg``, ``displaced_parts`` (and the welded
-            figures) are lower bounds, marked by ``"free_truncated"`` / ``"welded_truncated"``.
-    """
-    cache = cache if cache is not None else HullCache()
-    hulls = cache.assembly_hulls(assembly)
-    poses = assembly.poses if poses is None else poses
-    return judge_poses(hulls, poses, settle_seconds, scene, str(cache.obj_dir), fast=fast)
+    reference: Verdict | None = None,
+) -> Verdict:
+    """One-off :class:`Judge` call (a judge of its own, closed afterwards)."""
+    judge = Judge(config, cache)
+    try:
+        return judge(assembly, poses, reference)
+    finally:
+        judge.close()

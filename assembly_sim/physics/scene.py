@@ -22,9 +22,9 @@ Body set-up (DESIGN "Physics validation"):
   inertia, so the inertial frame is the body frame and ``localInertiaDiagonal`` is exact;
 - friction 0.6: Bullet multiplies the two bodies' coefficients, so every body and the ground get
   sqrt(0.6) and every contact, part-part or part-ground, has 0.6; PyBullet's pyramid
-  approximation of the friction cone (``CONE_FRICTION``): 13-23% less time per judge, the same
-  stability rates, 2 of 96 free verdicts flipped, no more than a 1e-7 shift of the poses flips
-  under the exact cone (``scripts/bench_physics.py --solver``);
+  approximation of the friction cone (``PhysicsConfig.cone_friction`` off): 13-23% less time
+  per judge, the same stability rates, 2 of 96 free verdicts flipped, no more than a 1e-7
+  shift of the poses flips under the exact cone (``scripts/bench_physics.py --solver``);
 - collision margin 1e-4 per hull (Bullet's default of about 1 mm inflates convex hulls, so stacks
   stand visibly too tall; measured: a 0.2 m cube rests 0.09 mm high instead of 0.99 mm);
 - friction anchors on: without them resting parts creep under solver jitter (measured: a leg of a
@@ -47,16 +47,12 @@ import numpy as np
 import pybullet as pb
 
 from assembly_sim import pose as P
+from assembly_sim.physics.config import GRAVITY, PhysicsConfig
 from assembly_sim.physics.shape import PartShape, principal_frame
 
-GRAVITY = 9.81
-TIME_STEP = 1.0 / 240.0
-FRICTION = 0.6
 COLLISION_MARGIN = 1e-4
-SOLVER_ITERATIONS = 50
 # PyBullet's createCollisionShapeArray keeps only its first 16 entries (MAX_COMPOUND_COLLISION_SHAPES).
 MAX_SHAPES_PER_LINK = 16
-CONE_FRICTION = False  # see the module docstring
 
 
 def default_obj_dir() -> Path:
@@ -131,10 +127,17 @@ class PhysicsScene:
         obj_dir: folder holding the hulls' OBJ files (written there on demand).
         client: an existing PyBullet client id to reuse (not disconnected by :meth:`close`);
             default: connect a DIRECT client of its own on first use in each process.
+        config: time step, friction and solver settings (default :class:`PhysicsConfig`).
     """
 
-    def __init__(self, obj_dir: str | Path | None = None, client: int | None = None) -> None:
+    def __init__(
+        self,
+        obj_dir: str | Path | None = None,
+        client: int | None = None,
+        config: PhysicsConfig | None = None,
+    ) -> None:
         self.obj_dir = Path(obj_dir) if obj_dir is not None else default_obj_dir()
+        self.config = config or PhysicsConfig()
         self._client = client
         self._owned = client is None
         self._pid = os.getpid() if client is not None else None
@@ -142,10 +145,11 @@ class PhysicsScene:
         self.n_parts = 0
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"obj_dir": self.obj_dir}
+        return {"obj_dir": self.obj_dir, "config": self.config}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["obj_dir"])  # a client id means nothing in another process
+        # A client id means nothing in another process: connect anew there.
+        self.__init__(state["obj_dir"], config=state["config"])
 
     @property
     def client(self) -> int:
@@ -178,16 +182,17 @@ class PhysicsScene:
         c = self.client
         pb.resetSimulation(physicsClientId=c)
         pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
-        pb.setTimeStep(TIME_STEP, physicsClientId=c)
+        pb.setTimeStep(self.config.time_step, physicsClientId=c)
         pb.setPhysicsEngineParameter(
             deterministicOverlappingPairs=1,
-            numSolverIterations=SOLVER_ITERATIONS,
-            enableConeFriction=int(CONE_FRICTION),
+            numSolverIterations=self.config.solver_iterations,
+            enableConeFriction=int(self.config.cone_friction),
             physicsClientId=c,
         )
         plane = pb.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1], physicsClientId=c)
         ground = pb.createMultiBody(0.0, plane, physicsClientId=c)
-        pb.changeDynamics(ground, -1, lateralFriction=math.sqrt(FRICTION), restitution=0.0, physicsClientId=c)
+        pb.changeDynamics(ground, -1, lateralFriction=math.sqrt(self.config.friction), restitution=0.0,
+                          physicsClientId=c)
         self.bodies = []
 
     def build(self, shapes: list[PartShape], poses: np.ndarray, groups: list[list[int]]) -> list[Body]:
@@ -235,7 +240,8 @@ class PhysicsScene:
     def _set_dynamics(self, uid: int, link: int, mass: float, moments: np.ndarray) -> None:
         pb.changeDynamics(
             uid, link, mass=mass, localInertiaDiagonal=moments.tolist(),
-            lateralFriction=math.sqrt(FRICTION), restitution=0.0, collisionMargin=COLLISION_MARGIN,
+            lateralFriction=math.sqrt(self.config.friction), restitution=0.0,
+            collisionMargin=COLLISION_MARGIN,
             frictionAnchor=1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
             physicsClientId=self.client,
         )

@@ -36,7 +36,7 @@ import numpy as np
 
 from assembly_sim import pose as P
 from assembly_sim.physics.contact import components, contact_graph
-from assembly_sim.physics.scene import TIME_STEP, PhysicsScene
+from assembly_sim.physics.scene import PhysicsScene
 from assembly_sim.physics.shape import Hull, PartShape, part_shapes
 
 DISPLACEMENT_THRESHOLD = 0.02
@@ -62,6 +62,9 @@ class SettleResult:
         exploded: the simulation blew up (NaN, a part ejected or through the floor).
         steps: time steps simulated.
         groups: the part groups that were simulated as one body each.
+        time_step: the simulation's time step (s).
+        displacement_threshold: a part moved farther than this is displaced.
+        rotation_threshold_deg: ... or turned by more than this.
     """
 
     final_poses: np.ndarray
@@ -71,11 +74,15 @@ class SettleResult:
     exploded: bool
     steps: int
     groups: list[list[int]]
+    time_step: float = 1.0 / 240.0
+    displacement_threshold: float = DISPLACEMENT_THRESHOLD
+    rotation_threshold_deg: float = ROTATION_THRESHOLD_DEG
 
     @property
     def displaced(self) -> np.ndarray:
-        """``(N,)`` bool: moved more than 0.02 or turned more than 5 degrees."""
-        return (self.displacement > DISPLACEMENT_THRESHOLD) | (self.rotation_deg > ROTATION_THRESHOLD_DEG)
+        """``(N,)`` bool: moved or turned more than the thresholds."""
+        moved = self.displacement > self.displacement_threshold
+        return moved | (self.rotation_deg > self.rotation_threshold_deg)
 
     @property
     def displaced_parts(self) -> list[int]:
@@ -90,7 +97,7 @@ class SettleResult:
     @property
     def seconds(self) -> float:
         """Simulated time."""
-        return self.steps * TIME_STEP
+        return self.steps * self.time_step
 
 
 def lower_to_ground(
@@ -119,6 +126,8 @@ def settle(
     rest_seconds: float = REST_SECONDS,
     min_seconds: float = MIN_SECONDS,
     stop_when_displaced: bool = False,
+    displacement_threshold: float = DISPLACEMENT_THRESHOLD,
+    rotation_threshold_deg: float = ROTATION_THRESHOLD_DEG,
 ) -> SettleResult:
     """Let the posed parts settle under gravity and measure how far each one moves.
 
@@ -134,6 +143,7 @@ def settle(
         early_stop: stop once every body has been at rest for ``rest_seconds`` (and at least
             ``min_seconds`` have passed).
         stop_when_displaced: stop as soon as a part is displaced (figures become lower bounds).
+        displacement_threshold, rotation_threshold_deg: what counts as displaced.
     """
     if mode not in ("welded", "free"):
         raise ValueError(f"mode must be 'welded' or 'free', got {mode!r}")
@@ -152,11 +162,14 @@ def settle(
     own = scene is None
     scene = PhysicsScene() if own else scene
     try:
-        return _run(scene, shapes, poses, groups, seconds, early_stop, rest_seconds, min_seconds,
-                    stop_when_displaced)
+        result = _run(scene, shapes, poses, groups, seconds, early_stop, rest_seconds, min_seconds,
+                      stop_when_displaced, (displacement_threshold, rotation_threshold_deg))
     finally:
         if own:
             scene.close()
+    result.displacement_threshold = displacement_threshold
+    result.rotation_threshold_deg = rotation_threshold_deg
+    return result
 
 
 def _run(
@@ -169,17 +182,19 @@ def _run(
     rest_seconds: float,
     min_seconds: float,
     stop_when_displaced: bool,
+    thresholds: tuple[float, float],
 ) -> SettleResult:
     n = len(shapes)
+    dt = scene.config.time_step
     if not groups:
         zeros = np.zeros(n)
-        return SettleResult(poses.copy(), poses.copy(), zeros, zeros.copy(), False, 0, [])
+        return SettleResult(poses.copy(), poses.copy(), zeros, zeros.copy(), False, 0, [], dt)
     scene.build(shapes, poses, groups)
     start = scene.body_poses()
     last_good = start
-    max_steps = max(0, int(round(seconds / TIME_STEP)))
-    rest_needed = max(1, int(round(rest_seconds / TIME_STEP)))
-    min_steps = int(round(min_seconds / TIME_STEP))
+    max_steps = max(0, int(round(seconds / dt)))
+    rest_needed = max(1, int(round(rest_seconds / dt)))
+    min_steps = int(round(min_seconds / dt))
     rest, steps, exploded = 0, 0, False
     while steps < max_steps:
         scene.step()
@@ -194,7 +209,7 @@ def _run(
                 exploded = True
                 break
             last_good = now
-            if stop_when_displaced and _any_displaced(scene, now, poses):
+            if stop_when_displaced and _any_displaced(scene, now, poses, thresholds):
                 break
         rest = rest + 1 if (lin.max() < REST_LINEAR and ang.max() < REST_ANGULAR) else 0
         if early_stop and rest >= rest_needed and steps >= min_steps:
@@ -208,14 +223,16 @@ def _run(
     final = scene.part_poses(last_good, base=poses)
     disp = np.linalg.norm(final[:, :3] - poses[:, :3], axis=1)
     rot = np.degrees(P.rotation_angle(poses[:, 3:], final[:, 3:]))
-    return SettleResult(final, poses.copy(), disp, rot, exploded, steps, [list(g) for g in groups])
+    return SettleResult(final, poses.copy(), disp, rot, exploded, steps, [list(g) for g in groups], dt)
 
 
-def _any_displaced(scene: PhysicsScene, body_poses: np.ndarray, start_parts: np.ndarray) -> bool:
+def _any_displaced(
+    scene: PhysicsScene, body_poses: np.ndarray, start_parts: np.ndarray, thresholds: tuple[float, float]
+) -> bool:
     now = scene.part_poses(body_poses, base=start_parts)
     moved = np.linalg.norm(now[:, :3] - start_parts[:, :3], axis=1)
     turned = np.degrees(P.rotation_angle(start_parts[:, 3:], now[:, 3:]))
-    return bool(np.any(moved > DISPLACEMENT_THRESHOLD) or np.any(turned > ROTATION_THRESHOLD_DEG))
+    return bool(np.any(moved > thresholds[0]) or np.any(turned > thresholds[1]))
 
 
 def _sane(body_poses: np.ndarray, start: np.ndarray) -> bool:

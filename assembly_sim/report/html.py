@@ -1,21 +1,23 @@
 """The physical-plausibility report of an evaluation folder: ``report.html`` and ``report.json``.
 
 ``report.html`` is one self-contained file (CSS inline, every image an embedded base64 PNG) so it
-can be mailed. It holds the summary table (SCD, PA, SR, KT and, prediction beside ground truth,
-the interpenetration rate, welded and free stability, connected and rooted rates, mean
-displacement) per category and overall, the dataset plots, the worst assemblies' pictures
-(ground truth, prediction before and after settling, offending parts in red) and a table of every
-assembly, worst first. ``report.json`` holds the same data (the plots by name and caption).
+can be mailed. It holds the summary table (SCD, PA, SR, KT and, prediction beside ground truth, the
+plausible rate first, then new and any interpenetration, jointed, welded and free stability,
+connected and rooted rates, max penetration depth) per category and overall, the dataset
+plots, the worst assemblies' pictures (ground truth, prediction before and after settling,
+offending parts in red) and a table of every assembly, worst first. ``report.json`` holds the
+same data (the plots by name and caption).
 Every piece of text that comes from the data is HTML-escaped.
 
-"Worst first" ranks assemblies by the number of offending parts (in an interpenetrating pair or
-displaced by free settling), then by lower PA, then by higher SCD.
+"Worst first" ranks assemblies by the number of offending parts (in a new interpenetrating pair,
+or held by nothing in the jointed mode), then by lower PA, then by higher SCD.
 """
 
 from __future__ import annotations
 
 import base64
 import html
+import math
 from pathlib import Path
 from typing import Any
 
@@ -32,18 +34,21 @@ MAX_TABLE_ROWS = 2000
 
 
 def offending_parts(record: dict[str, Any]) -> dict[str, list[int]]:
-    """Parts of the prediction that interpenetrate another part or are displaced by free settling."""
+    """Parts of the prediction in a new interpenetrating pair, or that nothing holds in the jointed
+    mode (``unsupported_parts``), or displaced by welded settling of the prediction."""
     p = (record.get("physics") or {}).get("prediction") or {}
-    pen = sorted({int(i) for pair in p.get("interpenetrating_pairs") or [] for i in pair})
-    disp = sorted(int(i) for i in p.get("displaced_parts") or [])
-    return {"interpenetrating": pen, "displaced": disp}
+    pen = sorted({int(i) for pair in p.get("new_interpenetrating_pairs") or [] for i in pair})
+    held = sorted(int(i) for i in p.get("unsupported_parts") or [])
+    return {"interpenetrating": pen, "unsupported": held}
 
 
 def _badness(record: dict[str, Any]) -> tuple:
     off = offending_parts(record)
-    n_off = len(set(off["interpenetrating"]) | set(off["displaced"]))
+    n_off = len(set(off["interpenetrating"]) | set(off["unsupported"]))
     geo = record["geometry"]
-    return (-n_off, geo["pa"], -geo["scd"], record["id"])
+    pa = -math.inf if geo["pa"] is None else geo["pa"]
+    scd = math.inf if geo["scd"] is None else geo["scd"]  # an overflowed distance is the largest
+    return (-n_off, pa, -scd, record["id"])
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
@@ -56,23 +61,34 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return str(v)
 
 
+def _cell(v: Any, digits: int = 3) -> str:
+    """The text of a table cell: formatted, then escaped, whatever the value's type."""
+    return html.escape(_fmt(v, digits))
+
+
 def _img(png: bytes, alt: str) -> str:
     data = base64.b64encode(png).decode("ascii")
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
+PHYSICS_TITLES = {
+    "plausible": "plausible",
+    "new_interpenetrating": "new interpenetration",
+    "interpenetrating": "interpenetrating",
+    "jointed_stable": "jointed stable",
+    "connected": "connected",
+    "rooted": "rooted",
+    "welded_stable": "welded stable",
+    "free_stable": "free stable",
+    "max_penetration_depth": "max depth",
+}
 SUMMARY_COLUMNS = [
     ("n", "n", None),
     ("SCD ×10³", "scd", None),
     ("PA", "pa", None),
     ("SR", "sr", None),
     ("KT", "kt", None),
-    ("interpenetrating", "interpenetrating", "pg"),
-    ("welded stable", "welded_stable", "pg"),
-    ("free stable", "free_stable", "pg"),
-    ("connected", "connected", "pg"),
-    ("rooted", "rooted", "pg"),
-    ("mean displacement", "mean_displacement", "pg"),
+    *[(PHYSICS_TITLES[k], k, "pg") for k in summary.TABLE_PHYSICS],
 ]
 
 
@@ -91,10 +107,10 @@ def _summary_table(rows: list[dict[str, Any]]) -> str:
         cells = [f"<td>{html.escape(str(row['scope']))}</td>"]
         for _, key, kind in SUMMARY_COLUMNS:
             if kind is None:
-                cells.append(f"<td>{_fmt(row[key])}</td>")
+                cells.append(f"<td>{_cell(row[key])}</td>")
             else:
-                cells.append(f'<td class="pred">{_fmt(row["pred_" + key])}</td>')
-                cells.append(f'<td class="gt">{_fmt(row["gt_" + key])}</td>')
+                cells.append(f'<td class="pred">{_cell(row["pred_" + key])}</td>')
+                cells.append(f'<td class="gt">{_cell(row["gt_" + key])}</td>')
         body.append(f"<tr{cls}>{''.join(cells)}</tr>")
     return (
         f'<table class="summary"><thead><tr>{"".join(head1)}</tr><tr>{"".join(head2)}</tr></thead>'
@@ -110,6 +126,9 @@ ASSEMBLY_COLUMNS = [
     ("PA", "pa"),
     ("SR", "sr"),
     ("KT", "kt"),
+    ("plausible (pred/GT)", ("pred_plausible", "gt_plausible")),
+    ("new pen. pairs", "pred_n_new_interpenetrating_pairs"),
+    ("jointed stable (pred/GT)", ("pred_jointed_stable", "gt_jointed_stable")),
     ("pen. pairs (pred/GT)", ("pred_n_interpenetrating_pairs", "gt_n_interpenetrating_pairs")),
     ("max depth (pred/GT)", ("pred_max_penetration_depth", "gt_max_penetration_depth")),
     ("welded stable (pred/GT)", ("pred_welded_stable", "gt_welded_stable")),
@@ -125,9 +144,9 @@ def _assembly_table(rows: list[dict[str, Any]]) -> str:
         cells = []
         for _, key in ASSEMBLY_COLUMNS:
             if isinstance(key, tuple):
-                cells.append(f"<td>{_fmt(row[key[0]])} / {_fmt(row[key[1]])}</td>")
+                cells.append(f"<td>{_cell(row[key[0]])} / {_cell(row[key[1]])}</td>")
             else:
-                cells.append(f"<td>{html.escape(_fmt(row[key]))}</td>")
+                cells.append(f"<td>{_cell(row[key])}</td>")
         body.append(f"<tr>{''.join(cells)}</tr>")
     return f'<table class="assemblies"><thead><tr>{head}</tr></thead><tbody>{"".join(body)}</tbody></table>'
 
@@ -261,8 +280,10 @@ def build_report(
         f"{html.escape(opts)}</div>",
         "<h2>Summary</h2>",
         '<p class="note">Geometry: SCD ×10³, PA and SR in [0, 1], KT in [-1, 1], means over assemblies. '
-        "Physics: rates over assemblies (interpenetrating: at least one pair), prediction (red) beside "
-        "the ground truth of the same assemblies (blue).</p>",
+        "Physics: rates over assemblies, prediction (red) beside the ground truth of the same "
+        "assemblies (blue). plausible: no new interpenetration, connected, rooted and jointed-stable; "
+        "new interpenetration: a pair deeper than the ground truth's own; interpenetrating: any "
+        "pair past the thresholds (the ground truth's are the product's own joints).</p>",
         _summary_table(table),
         "<h2>Plots</h2>",
         f'<div class="plots">{"".join(plot_html)}</div>',
@@ -271,7 +292,7 @@ def build_report(
         parts += [
             f"<h2>Worst assemblies ({len(cards)} of {len(records)})</h2>",
             '<p class="note">Ground truth, prediction as placed (lowered onto the ground), and after '
-            "free settling; parts that interpenetrate or are displaced in red.</p>",
+            "welded settling; parts in a new interpenetration or held by nothing in red.</p>",
             f'<p class="note">{html.escape(picture_note)}</p>' if picture_note else "",
             *cards,
         ]
@@ -286,10 +307,10 @@ def build_report(
 def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[str, dict[str, Any]]:
     asm = ds.get(rec["id"])
     off = offending_parts(rec)
-    bad = sorted(set(off["interpenetrating"]) | set(off["displaced"]))
+    bad = sorted(set(off["interpenetrating"]) | set(off["unsupported"]))
     pred_det = (det or {}).get("prediction") or {}
     before = pred_det.get("start_poses")
-    after = pred_det.get("final_poses_free")
+    after = pred_det.get("final_poses_welded") or pred_det.get("final_poses_free")
     if before is None:
         before = _prediction_poses(out, run, asm)
         after = None
@@ -300,13 +321,15 @@ def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[s
     ]
     if p:
         lines.append(
+            f"plausible {_fmt(p.get('plausible'))} · jointed stable {_fmt(p.get('jointed_stable'))} · "
+            f"joint utilisation {_fmt(p.get('joint_utilisation'))} · "
             f"max penetration {_fmt(p['max_penetration_depth'], 4)} · "
             f"welded stable {_fmt(p['welded_stable'])} · "
             f"free stable {_fmt(p['free_stable'])} · max displacement {_fmt(p['max_displacement'], 4)} · "
             f"connected {_fmt(p['connected'])} · rooted {_fmt(p['rooted'])}"
         )
         labels = [asm.parts[i].label or "part" for i in range(asm.n_parts)]
-        for key, words in (("interpenetrating", "interpenetrating"), ("displaced", "displaced")):
+        for key, words in (("interpenetrating", "new interpenetration"), ("unsupported", "held by nothing")):
             if off[key]:
                 names = ", ".join(f"{i} ({labels[i]})" for i in off[key])
                 lines.append(f'<span class="bad">{words}: {html.escape(names)}</span>')
