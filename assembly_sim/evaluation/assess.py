@@ -19,7 +19,7 @@ from assembly_sim.assembly import Assembly
 from assembly_sim.evaluation.predictions import Prediction
 from assembly_sim.evaluation.results import jsonable
 from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, assembly_metrics
-from assembly_sim.physics.record import RECORD_KEYS
+from assembly_sim.physics.verdict import RECORD_KEYS
 
 Judge = Callable[[Assembly, np.ndarray, float], dict]
 
@@ -52,23 +52,26 @@ def use_hull_cache(root: str | Path | None) -> None:
 
 
 def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float, fast: bool = False) -> dict:
-    """The physics record of ``poses`` via :func:`assembly_sim.physics.judge.judge_assembly`
-    (``fast``: its ``fast`` mode).
+    """The physics record of ``poses`` (and its details) from :class:`assembly_sim.physics.judge.Judge`
+    (``fast``: its ``fast`` mode); the ground truth (``poses is assembly.poses``) is its own reference.
 
     One hull cache and one PyBullet scene per process, created on first use, so a worker
     decomposes each part once and connects to PyBullet once.
     """
     global _HULL_CACHE, _SCENE
     from assembly_sim.physics.collision import HullCache
-    from assembly_sim.physics.judge import judge_assembly
+    from assembly_sim.physics.config import PhysicsConfig
+    from assembly_sim.physics.judge import Judge
     from assembly_sim.physics.scene import PhysicsScene
 
+    config = PhysicsConfig(settle_seconds=settle_seconds, fast=fast)
     if _HULL_CACHE is None:
         _HULL_CACHE = HullCache(_CACHE_ROOT)
-        _SCENE = PhysicsScene(_HULL_CACHE.obj_dir)
-    return judge_assembly(
-        assembly, poses, cache=_HULL_CACHE, settle_seconds=settle_seconds, scene=_SCENE, fast=fast
-    )
+        _SCENE = PhysicsScene(_HULL_CACHE.obj_dir, config=config)
+    _SCENE.config = config
+    judge = Judge(config, _HULL_CACHE, _SCENE)
+    verdict = judge(assembly) if poses is assembly.poses else judge(assembly, poses)
+    return {**verdict.record(), **verdict.details()}
 
 
 def evaluate_assembly(
