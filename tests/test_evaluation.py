@@ -576,7 +576,6 @@ def test_judge_extras_go_to_details_and_p_keeps_the_design_keys(ds, tmp_path):
 
 
 def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
-    pytest.importorskip("assembly_sim.physics.judge")
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(assess, "_HULL_CACHE", None)
     asm = ds.get("stack2")
