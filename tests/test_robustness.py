@@ -325,6 +325,19 @@ def test_render_interrupted_resumes_without_redoing_finished_manuals(data, monke
     assert all((data / a / "manual" / "manual.json").exists() for a in ("stack2", "stack3"))
 
 
+def test_render_redoes_manuals_drawn_at_another_size_or_seed(data, capsys):
+    # The template's manuals are drawn at 64 px with seed 0.
+    assert "0 rendered, 3 already present" in run_out(capsys, "render", data, "--size", "64")[2]
+    assert "3 rendered, 0 already present" in run_out(capsys, "render", data, "--size", "32")[2]
+    manual = json.loads((data / "stack2" / "manual" / "manual.json").read_text())
+    assert (manual["height"], manual["width"]) == (32, 32)
+    assert "0 rendered, 3 already present" in run_out(capsys, "render", data, "--size", "32")[2]
+    seed1 = ["render", data, "--size", "32", "--seed", "1"]
+    assert "3 rendered, 0 already present" in run_out(capsys, *seed1)[2]
+    (data / "stack3" / "manual" / "manual.json").write_text("[]")  # unreadable: drawn again
+    assert "1 rendered, 2 already present" in run_out(capsys, *seed1)[2]
+
+
 @pytest.mark.parametrize(
     "damage, needle",
     [

@@ -1,12 +1,15 @@
 """``assembly-sim render``: write a manual into every assembly folder of a dataset.
 
-An assembly whose ``manual.json`` exists is skipped unless ``overwrite``, so an interrupted run
-resumes where it stopped. An assembly that cannot be read is named in a warning and left out; the
-others are rendered. What a manual folder holds: :mod:`assembly_sim.manual.writing`.
+An assembly whose ``manual.json`` exists and records the same image size and seed is skipped
+unless ``overwrite``, so an interrupted run resumes where it stopped and a run with another
+``--size`` or ``--seed`` redoes the manuals drawn otherwise. An assembly that cannot be read is
+named in a warning and left out; the others are rendered. What a manual folder holds:
+:mod:`assembly_sim.manual.writing`.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -15,7 +18,17 @@ from tqdm import tqdm
 from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.errors import UserError
 from assembly_sim.manual.manual import MANUAL_JSON
-from assembly_sim.manual.writing import manual_subfolder, write_manual
+from assembly_sim.manual.writing import assembly_seed, manual_subfolder, write_manual
+
+
+def _drawn_with(out: Path, assembly_id: str, size: int, seed: int) -> bool:
+    """Whether the manual in ``out`` is complete and was drawn at ``size`` with ``seed``."""
+    try:
+        meta = json.loads((out / MANUAL_JSON).read_text(encoding="utf-8"))
+        drawn = (meta["height"], meta["width"], meta["metadata"]["seed"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False  # absent, or unreadable: drawn again
+    return drawn == (size, size, assembly_seed(seed, assembly_id))
 
 
 def render_dataset(
@@ -44,7 +57,7 @@ def render_dataset(
     counts = {"rendered": 0, "skipped": 0, "failed": 0}
     for assembly_id in tqdm(ds.ids, desc=f"render {sub}", unit="assembly", disable=not progress):
         out = ds.assembly_dir(assembly_id) / sub
-        if not overwrite and (out / MANUAL_JSON).exists():
+        if not overwrite and _drawn_with(out, assembly_id, size, seed):
             counts["skipped"] += 1
             continue
         try:
