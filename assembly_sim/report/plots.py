@@ -19,12 +19,15 @@ from matplotlib.figure import Figure
 from PIL import Image, ImageDraw, ImageFont
 
 from assembly_sim.assembly import Assembly
+from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD
+from assembly_sim.physics.config import PhysicsConfig
 
 RED = (220, 30, 30)
 PRED_COLOR = "#c0392b"
 GT_COLOR = "#2c7fb8"
-PENETRATION_THRESHOLD = 0.005
-DISPLACEMENT_THRESHOLD = 0.02
+# The default judge's thresholds, drawn as reference lines (the one home is PhysicsConfig).
+PENETRATION_THRESHOLD = PhysicsConfig().depth_threshold
+DISPLACEMENT_THRESHOLD = PhysicsConfig().displacement_threshold
 
 
 def _png(fig: Figure) -> bytes:
@@ -53,7 +56,7 @@ def _log_bins(values: list[np.ndarray], floor: float) -> np.ndarray:
     return np.logspace(np.log10(floor), np.log10(hi) + 1e-9, 31)
 
 
-def part_cd_histogram(records: list[dict], threshold: float = 0.01, mode: str = "manual_pa") -> bytes:
+def part_cd_histogram(records: list[dict], threshold: float = PA_THRESHOLD, mode: str = "manual_pa") -> bytes:
     """Histogram of every part's distance to its ground truth (log scale), PA threshold marked."""
     cds = np.array([d for r in records for d in r["geometry"]["part_cd"]], dtype=np.float64)
     floor = 1e-7
