@@ -1,10 +1,11 @@
-"""Real SIGINT and SIGTERM to long CLI commands, during real CoACD decomposition.
+"""Real SIGINT and SIGTERM to long CLI commands (decompose, evaluate, render, demo).
 
 Each command runs as a subprocess in its own session; every process of the run (the command, its
 worker processes, their CoACD subprocesses) carries a marker in its environment, so the test can
-see which are alive. The signal is sent once a CoACD subprocess runs on a mesh that takes it
-seconds (a torus), and at least one piece of work is finished: so the run cannot have finished
-first, and the test waits for states, never for a guessed time.
+see which are alive. For decompose and evaluate the signal is sent once a CoACD subprocess runs
+on a mesh that takes it seconds (a torus) and at least one piece of work is finished; for render
+and demo once the first manual or record is written and many remain. So the run cannot have
+finished first, and the test waits for states, never for a guessed time.
 
 SIGINT goes to the whole process group, as Ctrl-C in a terminal does; SIGTERM only to the
 command, as ``kill PID`` or a job scheduler does. Either way the command must exit within a few
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -170,3 +172,52 @@ def test_evaluate_stops_within_seconds_keeps_its_records_and_resumes(slow_data, 
     lines = results.read_text().splitlines()
     assert lines[:1] == kept
     assert sorted(json.loads(line)["id"] for line in lines) == ["ring_a", "ring_b", "stack2"]
+
+
+@pytest.fixture(scope="module")
+def many_data(tmp_path_factory) -> Path:
+    """42 procedural assemblies: rendering them all takes seconds."""
+    from assembly_sim.datasets.generation import generate_dataset
+    from assembly_sim.datasets.procedural import CATEGORIES
+
+    root = tmp_path_factory.mktemp("interrupts") / "many"
+    generate_dataset(root, CATEGORIES, 14, 0, progress=False)
+    return root
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_render_stops_within_seconds_keeps_finished_manuals_and_resumes(many_data, tmp_path, signum):
+    data = tmp_path / "data"
+    shutil.copytree(many_data, data)
+    argv = ["render", data, "--no-progress"]
+    proc, marker, env = start(argv, tmp_path)
+    wait_until(proc, lambda: any(data.glob("*/manual/manual.json")), "a finished manual")
+    took, err = interrupt(proc, marker, signum)
+    assert proc.returncode == 128 + signum, err
+    assert took < STOP_WITHIN, f"took {took:.1f} s to stop"
+    assert err.strip().splitlines()[-1].endswith("interrupted; finished work is kept, rerun to resume"), err
+    done = len(list(data.glob("*/manual/manual.json")))
+    assert 1 <= done < 42
+    again = subprocess.run([sys.executable, "-m", "assembly_sim.cli", *map(str, argv)], capture_output=True,
+                           text=True, env=env, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"{42 - done} rendered, {done} already present" in again.stdout
+
+
+def test_demo_stops_within_seconds_in_its_evaluation_and_a_rerun_resumes(tmp_path):
+    out = tmp_path / "demo"
+    argv = ["demo", "--count", "2", "--out", out, "--no-progress"]
+    proc, marker, env = start(argv, tmp_path)
+    results = out / "evaluation" / "results.jsonl"
+    wait_until(proc, lambda: results.exists() and results.read_text().count("\n") >= 1, "a record")
+    took, err = interrupt(proc, marker, signal.SIGTERM)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert took < STOP_WITHIN, f"took {took:.1f} s to stop"
+    assert err.strip().splitlines()[-1].endswith("interrupted; finished work is kept, rerun to resume"), err
+    kept = results.read_text().splitlines()
+    assert 1 <= len(kept) < 6
+    again = subprocess.run([sys.executable, "-m", "assembly_sim.cli", *map(str, argv)], capture_output=True,
+                           text=True, env=env, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert "resuming" in again.stderr and results.read_text().splitlines()[: len(kept)] == kept
+    assert len(results.read_text().splitlines()) == 6 and (out / "evaluation" / "report.html").exists()
