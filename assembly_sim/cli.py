@@ -424,7 +424,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"stage times (s): {stages}; total {sum(t.values()):.1f}")
     print(f"predict latency: {result['predict']['latency_ms_mean']:.0f} ms per assembly")
     print(f"report: {result['report']}")
-    return 0
+    summary = result["summary"]
+    if summary["failed"]:
+        print(f"{len(summary['failed'])} assemblies failed (named above); the report leaves them out",
+              file=sys.stderr)
+    if summary.get("input_errors"):
+        return 2
+    return 1 if summary["failed"] else 0
 
 
 COMMANDS = [

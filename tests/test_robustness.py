@@ -646,6 +646,21 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
     assert (out / "evaluation" / "results.jsonl").read_text().startswith(first)
 
 
+def test_demo_goes_on_past_a_failed_assembly_and_says_so_in_its_status(tmp_path, monkeypatch, capsys):
+    real = pipeline.run_evaluation
+
+    def judge(assembly, poses, settle_seconds):
+        if assembly.category == "table":
+            raise RuntimeError("simulated judge failure")
+        return dict(P_RECORD)
+
+    monkeypatch.setattr(pipeline, "run_evaluation", lambda *a, **k: real(*a, judge=judge, **k))
+    rc, lines, stdout = run_out(capsys, "demo", "--count", "1", "--out", tmp_path / "demo", "--no-progress")
+    assert rc == 1 and any("simulated judge failure" in line for line in lines)
+    assert "1 assemblies failed" in lines[-1] and "report:" in stdout
+    assert len((tmp_path / "demo" / "evaluation" / "results.jsonl").read_text().splitlines()) == 2
+
+
 def test_rollout_refuses_to_overwrite_outputs(tmp_path, capsys):
     from assembly_sim.cli import main
 
