@@ -635,3 +635,25 @@ def test_a_native_crash_costs_one_assembly_not_the_run(ds, tmp_path, workers):
     )
     assert summary["failed"] == {"stack2": CRASH_MESSAGE}
     assert set(read_records(tmp_path / "out")) == {"box_table", "stack3"}
+
+
+def test_a_broken_assembly_of_a_read_only_layout_fails_alone(tmp_path, capsys):
+    from tests.test_datasets_layouts import write_manualpa_fixture
+
+    root = tmp_path / "manualpa"
+    for shape_id in ("1", "2", "3"):
+        write_manualpa_fixture(root, box_table(), shape_id)
+    ds = load_dataset(root)
+    preds = predictions_file(tmp_path / "p.json", {k: {"poses": ds.get(k).poses.tolist()} for k in ds.ids})
+    broken = root / "data" / "2" / "objs_normalized" / "0.obj"
+    broken.write_text("v 0 0 0\nf 1 2 3\n")  # faces point at vertices that are not there
+    out = tmp_path / "ev"
+    capsys.readouterr()
+    rc = main(["evaluate", str(root), "--predictions", str(preds), "--no-physics", "--out", str(out),
+               "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and str(broken) in err, err
+    assert set(read_records(out)) == {"1", "3"}
+    rc = main(["decompose", str(root), "--cache", str(tmp_path / "hulls"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and str(broken) in err, err
