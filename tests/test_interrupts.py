@@ -31,6 +31,10 @@ from assembly_sim import build_assembly
 from assembly_sim.datasets import folder
 from tests.common import box_stack
 
+# The processes of a run are found through /proc, and a child's death with its parent is Linux's
+# PR_SET_PDEATHSIG: elsewhere these tests cannot see what they check.
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux's /proc")
+
 STOP_WITHIN = 5.0  # seconds from the signal to the exit
 START_WITHIN = 120.0  # seconds until the run reaches the state it is interrupted in
 
