@@ -157,10 +157,14 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
-    p.add_argument("--settle-seconds", type=float, default=2.0, help="simulated settling time (default 2.0)")
+    p.add_argument("--settle-seconds", type=float, default=2.0,
+                   help="longest free-settling simulation (default 2.0)")
     p.add_argument("--fast-physics", action="store_true",
-                   help="stop each settling run at its first displaced part: the same verdicts, the judge "
-                        "6-9x faster, but displacement figures become lower bounds")
+                   help="stop free settling at its first displaced part: the same verdicts, "
+                        "displacement figures become lower bounds")
+    p.add_argument("--physics-modes", default="jointed,welded,free", metavar="MODES",
+                   help="stability modes, comma-separated (default jointed,welded,free; jointed decides "
+                        "'plausible'; free is the only simulated one and the only one needing hulls)")
     p.add_argument("--seed", type=int, default=0, help="seeds the noise of --predictions noisy:SIGMA")
     p.add_argument("--mode", choices=["manual_pa", "image_pa"], default="manual_pa",
                    help="metric convention (image_pa: Image-PA's unsquared, averaged part distance)")
@@ -176,6 +180,17 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_evaluate)
 
 
+def _physics_config(args: argparse.Namespace):
+    """The :class:`~assembly_sim.physics.config.PhysicsConfig` of the physics options."""
+    from assembly_sim.physics.config import PhysicsConfig
+
+    modes = tuple(m.strip() for m in args.physics_modes.split(",") if m.strip())
+    try:
+        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds, fast=args.fast_physics)
+    except ValueError as err:
+        raise UserError(f"--physics-modes: {err}") from None
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation import pipeline
@@ -187,9 +202,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise UserError("--cache exists and is not a folder", args.cache)
     dataset = load_dataset(args.dataset)
     source = open_source(args.predictions, seed=args.seed)
-    options = EvalOptions(
-        args.physics, args.settle_seconds, args.mode, args.threshold, fast_physics=args.fast_physics
-    )
+    options = EvalOptions(args.physics, args.mode, args.threshold, _physics_config(args))
     summary = pipeline.run_evaluation(
         dataset, source, args.out, options, workers=args.workers, ray_address=args.ray,
         overwrite=args.overwrite, progress=not args.no_progress, hull_cache=args.cache,

@@ -52,6 +52,7 @@ def run_demo(
     from assembly_sim.evaluation.pipeline import run_evaluation
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.evaluation.results import read_run
+    from assembly_sim.physics.config import PhysicsConfig
     from assembly_sim.report.html import write_report
 
     out = Path(out)
@@ -72,7 +73,7 @@ def run_demo(
     info = timed("predict", lambda: predict(data, predictions))
     _stage(4, "validating the predictions physically (FCL interpenetration, PyBullet settling)")
     dataset, source = load_dataset(data), open_source(str(predictions))
-    options = EvalOptions(physics=True, settle_seconds=settle_seconds)
+    options = EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=settle_seconds))
     # The same predictions (prediction is deterministic) resume an interrupted evaluation; others
     # (another checkpoint) replace it.
     stale = (read_run(evaluation) or {}).get("fingerprint") != run_fingerprint(source, dataset, options)

@@ -81,6 +81,7 @@ def main() -> int:
         from assembly_sim.evaluation.assess import EvalOptions
         from assembly_sim.evaluation.predictions import NoisySource
         from assembly_sim.metrics import assembly_metrics
+        from assembly_sim.physics.config import PhysicsConfig
 
         ds = _dataset(args, tmp)
         n = len(ds)
@@ -107,7 +108,7 @@ def main() -> int:
         t_geo = _timed_run(ds, source, tmp / "geo", EvalOptions(physics=False), 1)
         print(f"evaluate --no-physics --workers 1: {1e3 * t_geo / n:.1f} ms/assembly ({t_geo:.2f} s total)")
 
-        phys = EvalOptions(physics=True, settle_seconds=args.settle_seconds)
+        phys = EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=args.settle_seconds))
         t_cold = _timed_run(ds, source, tmp / "cold", phys, 1)
         print(
             f"evaluate --physics --workers 1, cold hull cache: {t_cold / n:.2f} s/assembly "
@@ -117,7 +118,8 @@ def main() -> int:
         print(f"evaluate --physics --workers 1, warm hull cache: {t1 / n:.2f} s/assembly ({t1:.1f} s total)")
         t2 = _timed_run(ds, source, tmp / "w2", phys, 2)
         print(f"evaluate --physics --workers 2, warm hull cache: {t2 / n:.2f} s/assembly ({t2:.1f} s total)")
-        fast = EvalOptions(physics=True, settle_seconds=args.settle_seconds, fast_physics=True)
+        fast_config = PhysicsConfig(settle_seconds=args.settle_seconds, fast=True)
+        fast = EvalOptions(physics=True, physics_config=fast_config)
         t_fast = _timed_run(ds, source, tmp / "fast", fast, 1)
         print(f"evaluate --fast-physics --workers 1, warm hull cache: {t_fast / n:.2f} s/assembly "
               f"({t_fast:.1f} s total)")

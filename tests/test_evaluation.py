@@ -27,15 +27,17 @@ from assembly_sim.evaluation.predictions import (
 )
 from assembly_sim.evaluation.results import read_details
 from assembly_sim.metrics import assembly_metrics
-from assembly_sim.physics.verdict import Verdict
+from assembly_sim.physics.config import PhysicsConfig
+from assembly_sim.physics.verdict import RECORD_KEYS, Verdict
 from tests.common import assert_close, box_stack, box_table
 
 NO_PHYSICS = assess.EvalOptions(physics=False)
-FAKE_PHYSICS = assess.EvalOptions(physics=True, settle_seconds=0.5)
+FAKE_PHYSICS = assess.EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=0.5))
 
 
-def fake_judge(assembly, poses, settle_seconds):
+def fake_judge(assembly, poses, config, reference=None):
     """A stand-in for the physics judge: a P record that depends on the poses (not physics)."""
+    poses = assembly.poses if poses is None else poses
     lift = float(np.max(np.abs(np.asarray(poses)[:, :3] - assembly.poses[:, :3])))
     return Verdict(
         plausible=lift < 0.005,
@@ -51,17 +53,18 @@ def fake_judge(assembly, poses, settle_seconds):
         contact_area=0.01,
         welded_stable=True,
         free_stable=lift < 0.005,
-        max_displacement=lift * settle_seconds,
-        mean_displacement=lift * settle_seconds / 2,
+        max_displacement=lift * config.settle_seconds,
+        mean_displacement=lift * config.settle_seconds / 2,
         max_rotation_deg=0.0,
         displaced_parts=[0] if lift > 0.005 else [],
-    ).record()
+    )
 
 
-def failing_judge(assembly, poses, settle_seconds):
+def failing_judge(assembly, poses, config, reference=None):
+    poses = assembly.poses if poses is None else poses
     if assembly.id == "stack2":
         raise RuntimeError("simulated crash")
-    return fake_judge(assembly, poses, settle_seconds)
+    return fake_judge(assembly, poses, config, reference)
 
 
 @pytest.fixture(scope="module")
@@ -270,7 +273,7 @@ def test_cli_fast_physics_is_recorded_in_run_json(dataset_root, tmp_path, monkey
     out = tmp_path / "o"
     args = ["evaluate", str(dataset_root), "--predictions", "gt", "--out", str(out), "--no-progress"]
     assert main([*args, "--fast-physics"]) == 0
-    assert json.loads((out / "run.json").read_text())["options"]["fast_physics"] is True
+    assert json.loads((out / "run.json").read_text())["options"]["physics_config"]["fast"] is True
     assert main(args) == 2  # another run into the same folder: refused
     assert "--overwrite" in capsys.readouterr().err
 
@@ -320,8 +323,8 @@ def test_physics_records_for_prediction_and_ground_truth(ds, tmp_path):
     for k, r in recs.items():
         asm = ds.get(k)
         pred = NoisySource(0.02, seed=0).predict(asm).poses
-        assert r["physics"]["prediction"] == fake_judge(asm, pred, 0.5)
-        assert r["physics"]["ground_truth"] == fake_judge(asm, asm.poses, 0.5)
+        assert r["physics"]["prediction"] == fake_judge(asm, pred, FAKE_PHYSICS.physics_config).record()
+        assert r["physics"]["ground_truth"] == fake_judge(asm, None, FAKE_PHYSICS.physics_config).record()
     over = summary["overall"]["physics"]
     assert over["prediction"]["interpenetrating"] == 1.0 and over["ground_truth"]["interpenetrating"] == 0.0
     assert over["ground_truth"]["free_stable"] == 1.0 and over["prediction"]["free_stable"] == 0.0
@@ -466,11 +469,12 @@ def test_process_pool_gives_the_serial_results(ds, tmp_path):
     assert serial["overall"] == pooled["overall"]
 
 
-def hanging_judge(assembly, poses, settle_seconds):
+def hanging_judge(assembly, poses, config, reference=None):
     """A judge stuck in a call on ``stack2`` (as a native call can hang), fine on the others."""
+    poses = assembly.poses if poses is None else poses
     if assembly.id == "stack2":
         time.sleep(30)
-    return fake_judge(assembly, poses, settle_seconds)
+    return fake_judge(assembly, poses, config, reference)
 
 
 def test_a_hung_task_times_out_alone_and_the_run_goes_on(ds, tmp_path):
@@ -498,13 +502,11 @@ def test_ray_local_gives_the_serial_results(ds, tmp_path):
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
         # A judge defined here is shipped by value (cloudpickle), so Ray workers need not import tests.
-        def local_judge(assembly, poses, settle_seconds):
-            return {
-                "max_penetration_depth": float(np.asarray(poses)[:, 2].sum()),
-                "interpenetrating_pairs": [],
-            }
+        def local_judge(assembly, poses, config, reference=None):
+            poses = assembly.poses if poses is None else poses
+            return Verdict(max_penetration_depth=float(np.asarray(poses)[:, 2].sum()))
 
-        options = assess.EvalOptions(physics=True, settle_seconds=0.1)
+        options = assess.EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=0.1))
         pipeline.run_evaluation(
             ds,
             NoisySource(0.02),
@@ -516,10 +518,11 @@ def test_ray_local_gives_the_serial_results(ds, tmp_path):
         )
         assert ray.is_initialized()  # an instance the caller started is left running
 
-        def hanging_local_judge(assembly, poses, settle_seconds):
+        def hanging_local_judge(assembly, poses, config, reference=None):
+            poses = assembly.poses if poses is None else poses
             if assembly.id == "stack2":
                 time.sleep(30)
-            return local_judge(assembly, poses, settle_seconds)
+            return local_judge(assembly, poses, config, reference)
 
         summary = pipeline.run_evaluation(
             ds, NoisySource(0.02), tmp_path / "hung", options, judge=hanging_local_judge, ray_address="local",
@@ -553,11 +556,12 @@ def test_evaluate_assembly_rejects_nothing_silently(ds):
     assert rec["geometry"]["kt"] is None and details is None
 
 
-def judge_with_extras(assembly, poses, settle_seconds):
-    out = fake_judge(assembly, poses, settle_seconds)
-    out["final_poses_free"] = np.asarray(poses)  # numpy in, JSON lists out
-    out["exploded"] = np.bool_(False)
-    out["max_rotation_deg"] = float("nan")  # JSON has no NaN: stored as null
+def judge_with_extras(assembly, poses, config, reference=None):
+    poses = assembly.poses if poses is None else poses
+    out = fake_judge(assembly, poses, config, reference)
+    out.final_poses_free = np.asarray(poses)  # numpy in, JSON lists out
+    out.exploded = np.bool_(False)
+    out.max_rotation_deg = float("nan")  # JSON has no NaN: stored as null
     return out
 
 
@@ -569,9 +573,10 @@ def test_judge_extras_go_to_details_and_p_keeps_the_design_keys(ds, tmp_path):
     assert set(details) == set(recs)
     for k, r in recs.items():
         for which in ("prediction", "ground_truth"):
-            assert tuple(r["physics"][which]) == assess.RECORD_KEYS
+            assert tuple(r["physics"][which]) == RECORD_KEYS
             assert r["physics"][which]["max_rotation_deg"] is None
-            assert set(details[k][which]) == {"final_poses_free", "exploded"}
+            assert set(details[k][which]) == set(Verdict().details())
+            assert details[k][which]["exploded"] is False
         assert_close(details[k]["ground_truth"]["final_poses_free"], ds.get(k).poses, rtol=0, atol=0)
 
 
@@ -582,7 +587,7 @@ def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
     lifted = asm.poses.copy()
     lifted[1, 2] -= 0.05  # push the top cube 5 cm into the bottom one
     rec, details = assess.evaluate_assembly(
-        asm, Prediction(lifted, None), assess.EvalOptions(settle_seconds=0.5)
+        asm, Prediction(lifted, None), assess.EvalOptions(physics_config=PhysicsConfig(settle_seconds=0.5))
     )
     pred, gt = rec["physics"]["prediction"], rec["physics"]["ground_truth"]
     assert gt["interpenetrating_pairs"] == [] and gt["welded_stable"] and gt["free_stable"]
@@ -599,7 +604,7 @@ def test_fast_physics_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, mo
     runs = {}
     for fast in (False, True):
         rec, details = assess.evaluate_assembly(
-            asm, Prediction(overhang, None), assess.EvalOptions(fast_physics=fast)
+            asm, Prediction(overhang, None), assess.EvalOptions(physics_config=PhysicsConfig(fast=fast))
         )
         runs[fast] = (rec["physics"]["prediction"], details["prediction"])
     (full, full_extra), (fast, fast_extra) = runs[False], runs[True]
@@ -610,13 +615,14 @@ def test_fast_physics_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, mo
     assert 0.02 < fast["max_displacement"] <= full["max_displacement"]
 
 
-def crashing_judge(assembly, poses, settle_seconds):
+def crashing_judge(assembly, poses, config, reference=None):
     """Kills its process for one assembly, as an abort in native physics code would."""
+    poses = assembly.poses if poses is None else poses
     if assembly.id == "stack2":
         import os
 
         os._exit(134)
-    return fake_judge(assembly, poses, settle_seconds)
+    return fake_judge(assembly, poses, config, reference)
 
 
 @pytest.mark.parametrize("workers", [1, 2])

@@ -18,6 +18,8 @@ from assembly_sim.datasets.folder import index_entry, save_assembly, write_index
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation import assess, pipeline
 from assembly_sim.evaluation.predictions import NoisySource, open_source
+from assembly_sim.physics.config import PhysicsConfig
+from assembly_sim.physics.verdict import Verdict
 from assembly_sim.report import plots
 from assembly_sim.report.html import build_report, offending_parts, write_report
 from tests.common import box_stack, box_table
@@ -25,15 +27,16 @@ from tests.common import box_stack, box_table
 EVIL = "<script>alert(1)</script>"
 
 
-def judge_with_poses(assembly, poses, settle_seconds):
+def judge_with_poses(assembly, poses, config, reference=None):
     """Fake judge: the top-most part of a prediction interpenetrates and falls 10 cm."""
+    poses = assembly.poses if poses is None else poses
     poses = np.asarray(poses, dtype=np.float64)
     is_gt = np.allclose(poses, assembly.poses)
     top = int(np.argmax(poses[:, 2]))
     final = poses.copy()
     if not is_gt:
         final[top, 2] -= 0.1
-    return {
+    return Verdict(**{
         "max_penetration_depth": 0.0 if is_gt else 0.02,
         "max_overlap_fraction": 0.0,
         "interpenetrating_pairs": [] if is_gt else [[0, top]] if top else [[0, 1]],
@@ -53,9 +56,8 @@ def judge_with_poses(assembly, poses, settle_seconds):
         "displaced_parts": [] if is_gt else [top],
         "start_poses": poses.tolist(),
         "final_poses_free": final.tolist(),
-        "final_poses_welded": final.tolist(),
         "exploded": False,
-    }
+    })
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +83,7 @@ def evaluated(dataset_root, tmp_path_factory) -> Path:
         load_dataset(dataset_root),
         NoisySource(0.004, seed=1),
         out,
-        assess.EvalOptions(settle_seconds=0.5),
+        assess.EvalOptions(physics_config=PhysicsConfig(settle_seconds=0.5)),
         judge=judge_with_poses,
         progress=False,
     )

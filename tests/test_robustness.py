@@ -29,6 +29,7 @@ from assembly_sim.evaluation.executors import CRASH_MESSAGE
 from assembly_sim.evaluation.predictions import open_source
 from assembly_sim.evaluation.summary import record_row
 from assembly_sim.manual import writing as manual_writing
+from assembly_sim.physics.config import PhysicsConfig
 from assembly_sim.physics.verdict import Verdict
 from tests.common import box_stack, box_table
 
@@ -84,9 +85,10 @@ def interrupt_after(monkeypatch, owner, name: str, k: int) -> list:
     return calls
 
 
-def fake_judge(assembly, poses, settle_seconds):
+def fake_judge(assembly, poses, config, reference=None):
     """A physics judge stand-in (a fixed stable record)."""
-    return dict(P_RECORD)
+    poses = assembly.poses if poses is None else poses
+    return Verdict(**P_RECORD)
 
 
 def stamps(root: Path, pattern: str) -> dict[str, int]:
@@ -437,11 +439,12 @@ def test_record_with_an_overflowed_distance_still_gets_a_csv_row():
     assert record_row(rec)["max_part_cd"] is None
 
 
-def crash_on_stack2(assembly, poses, settle_seconds):
+def crash_on_stack2(assembly, poses, config, reference=None):
     """A judge whose worker dies on ``stack2``, as an abort in native code kills it."""
+    poses = assembly.poses if poses is None else poses
     if assembly.id == "stack2":
         os._exit(1)
-    return dict(P_RECORD)
+    return Verdict(**P_RECORD)
 
 
 def test_worker_crash_noticed_when_submitting_costs_one_assembly(data, tmp_path, monkeypatch):
@@ -457,7 +460,8 @@ def test_worker_crash_noticed_when_submitting_costs_one_assembly(data, tmp_path,
     monkeypatch.setattr(atomic_io, "append_jsonl", slow_append)
     summary = pipeline.run_evaluation(
         load_dataset(data), open_source("gt"), tmp_path / "ev",
-        assess.EvalOptions(physics=True, settle_seconds=0.5), judge=crash_on_stack2, workers=1,
+        assess.EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=0.5)),
+        judge=crash_on_stack2, workers=1,
         isolate=True, progress=False, log=lambda m: None,
     )
     assert summary["failed"] == {"stack2": CRASH_MESSAGE}
@@ -625,11 +629,12 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
     interrupt = [True]
     real = pipeline.run_evaluation
 
-    def judge(assembly, poses, settle_seconds):
+    def judge(assembly, poses, config, reference=None):
+        poses = assembly.poses if poses is None else poses
         calls.append(assembly.id)
         if interrupt[0] and len(calls) == 3:  # the second assembly's first judgement
             raise KeyboardInterrupt
-        return dict(P_RECORD)
+        return Verdict(**P_RECORD)
 
     # The real pipeline with a stand-in judge (the physics is not the point here).
     monkeypatch.setattr(pipeline, "run_evaluation", lambda *a, **k: real(*a, judge=judge, **k))
@@ -649,10 +654,11 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
 def test_demo_goes_on_past_a_failed_assembly_and_says_so_in_its_status(tmp_path, monkeypatch, capsys):
     real = pipeline.run_evaluation
 
-    def judge(assembly, poses, settle_seconds):
+    def judge(assembly, poses, config, reference=None):
+        poses = assembly.poses if poses is None else poses
         if assembly.category == "table":
             raise RuntimeError("simulated judge failure")
-        return dict(P_RECORD)
+        return Verdict(**P_RECORD)
 
     monkeypatch.setattr(pipeline, "run_evaluation", lambda *a, **k: real(*a, judge=judge, **k))
     rc, lines, stdout = run_out(capsys, "demo", "--count", "1", "--out", tmp_path / "demo", "--no-progress")

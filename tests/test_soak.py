@@ -42,6 +42,7 @@ import numpy as np
 import pytest
 
 from assembly_sim.datasets import procedural
+from assembly_sim.physics.config import PhysicsConfig
 
 pytestmark = pytest.mark.slow
 
@@ -148,14 +149,15 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     ds = load_dataset(tmp_path / "data")
     samples: list[float] = []
 
-    def judge(assembly, poses, settle_seconds):
+    def judge(assembly, poses, config, reference=None):
+        poses = assembly.poses if poses is None else poses
         # The real judge, in this process (a judge argument keeps run_evaluation serial here).
-        out = assess.physics_judge(assembly, poses, settle_seconds)
+        out = assess.physics_judge(assembly, poses, config, reference)
         samples.append(rss_mib())
         return out
 
     source = open_source("noisy:0.02", seed=0)
-    options = assess.EvalOptions(physics=True, settle_seconds=2.0)
+    options = assess.EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=2.0))
     t0 = time.perf_counter()
     summary = pipeline.run_evaluation(ds, source, tmp_path / "eval", options, judge=judge, progress=False)
     wall = time.perf_counter() - t0

@@ -6,10 +6,9 @@ never raises); :class:`EvalOptions` are the options that change its results.
 
 from __future__ import annotations
 
-import functools
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,20 +18,28 @@ from assembly_sim.assembly import Assembly
 from assembly_sim.evaluation.predictions import Prediction
 from assembly_sim.evaluation.results import jsonable
 from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, assembly_metrics
-from assembly_sim.physics.verdict import RECORD_KEYS
+from assembly_sim.physics.config import PhysicsConfig
+from assembly_sim.physics.verdict import Verdict
 
-Judge = Callable[[Assembly, np.ndarray, float], dict]
+PhysicsJudge = Callable[[Assembly, "np.ndarray | None", PhysicsConfig, "Verdict | None"], Verdict]
+"""``judge(assembly, poses, config, reference) -> Verdict``; ``poses`` None: the ground truth."""
 
 
 @dataclass(frozen=True)
 class EvalOptions:
-    """Options that change results (and so enter the run fingerprint)."""
+    """Options that change results (and so enter the run fingerprint).
+
+    Attributes:
+        physics: judge the physics at all.
+        mode: geometric metrics convention (``"manual_pa"`` or ``"image_pa"``).
+        threshold: part-accuracy threshold.
+        physics_config: every physics setting (recorded in ``run.json``).
+    """
 
     physics: bool = True
-    settle_seconds: float = 2.0
     mode: str = "manual_pa"
     threshold: float = PA_THRESHOLD
-    fast_physics: bool = False  # settling stops at the first displaced part (figures: lower bounds)
+    physics_config: PhysicsConfig = field(default_factory=PhysicsConfig)
 
 
 _HULL_CACHE: Any = None
@@ -51,55 +58,47 @@ def use_hull_cache(root: str | Path | None) -> None:
         _CACHE_ROOT, _HULL_CACHE, _SCENE = root, None, None
 
 
-def physics_judge(assembly: Assembly, poses: np.ndarray, settle_seconds: float, fast: bool = False) -> dict:
-    """The physics record of ``poses`` (and its details) from :class:`assembly_sim.physics.judge.Judge`
-    (``fast``: its ``fast`` mode); the ground truth (``poses is assembly.poses``) is its own reference.
+def physics_judge(
+    assembly: Assembly, poses: np.ndarray | None, config: PhysicsConfig, reference: Verdict | None = None
+) -> Verdict:
+    """The :class:`~assembly_sim.physics.judge.Judge`'s verdict on ``poses`` (None: the ground
+    truth, its own reference), the ground truth's verdict ``reference`` beside it.
 
     One hull cache and one PyBullet scene per process, created on first use, so a worker
     decomposes each part once and connects to PyBullet once.
     """
     global _HULL_CACHE, _SCENE
     from assembly_sim.physics.collision import HullCache
-    from assembly_sim.physics.config import PhysicsConfig
     from assembly_sim.physics.judge import Judge
     from assembly_sim.physics.scene import PhysicsScene
 
-    config = PhysicsConfig(settle_seconds=settle_seconds, fast=fast)
     if _HULL_CACHE is None:
         _HULL_CACHE = HullCache(_CACHE_ROOT)
         _SCENE = PhysicsScene(_HULL_CACHE.obj_dir, config=config)
     _SCENE.config = config
-    judge = Judge(config, _HULL_CACHE, _SCENE)
-    verdict = judge(assembly) if poses is assembly.poses else judge(assembly, poses)
-    return {**verdict.record(), **verdict.details()}
+    return Judge(config, _HULL_CACHE, _SCENE)(assembly, poses, reference)
 
 
 def evaluate_assembly(
-    assembly: Assembly, prediction: Prediction, options: EvalOptions, judge: Judge | None = None
+    assembly: Assembly, prediction: Prediction, options: EvalOptions, judge: PhysicsJudge | None = None
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """Evaluate one assembly: geometry of the prediction, physics of it and of the ground truth.
 
     Returns:
-        ``(record, details)``: the results record (P restricted to the DESIGN keys) and the
-        judge's other outputs ``{"id", "prediction": {...}, "ground_truth": {...}}`` (None
-        without physics).
+        ``(record, details)``: the results record (physics: the verdicts' records) and the
+        verdicts' details ``{"id", "prediction": {...}, "ground_truth": {...}}`` (None without
+        physics).
     """
     geometry = assembly_metrics(
         assembly, prediction.poses, prediction.order, mode=options.mode, threshold=options.threshold
     )
     physics = details = None
     if options.physics:
-        if judge is None:
-            judge = functools.partial(physics_judge, fast=True) if options.fast_physics else physics_judge
-        full = {
-            "prediction": jsonable(judge(assembly, prediction.poses, options.settle_seconds)),
-            "ground_truth": jsonable(judge(assembly, assembly.poses, options.settle_seconds)),
-        }
-        physics = {w: {k: p.get(k) for k in RECORD_KEYS} for w, p in full.items()}
-        details = {
-            "id": assembly.id,
-            **{w: {k: v for k, v in p.items() if k not in RECORD_KEYS} for w, p in full.items()},
-        }
+        judge = judge or physics_judge
+        truth = judge(assembly, None, options.physics_config, None)
+        pred = judge(assembly, prediction.poses, options.physics_config, truth)
+        physics = {"prediction": pred.record(), "ground_truth": truth.record()}
+        details = {"id": assembly.id, "prediction": pred.details(), "ground_truth": truth.details()}
     record = {
         "id": assembly.id,
         "category": assembly.category,
@@ -117,7 +116,7 @@ def task(
     assembly: Assembly,
     prediction: Prediction,
     options: EvalOptions,
-    judge: Judge | None = None,
+    judge: PhysicsJudge | None = None,
     hull_cache: str | None = None,
 ) -> TaskResult:
     """Worker entry point: ``(id, (record, details) or None, error or None)``; never raises, so

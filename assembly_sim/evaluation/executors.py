@@ -31,7 +31,7 @@ from typing import Any
 
 from assembly_sim import interrupt
 from assembly_sim.errors import UserError
-from assembly_sim.evaluation.assess import Judge, TaskResult, task
+from assembly_sim.evaluation.assess import PhysicsJudge, TaskResult, task
 
 # Per assembly, in a worker: well above a cold-cache 20-part assembly (CoACD's own limit is 120 s
 # per distinct concave mesh; the judge itself takes seconds), far below "forever".
@@ -49,13 +49,13 @@ class TaskSettings:
     """How tasks run; nothing here changes results (so none of it is in the run fingerprint).
 
     Attributes:
-        judge: physics judge ``(assembly, poses, settle_seconds) -> P``; None: the real one.
+        judge: physics judge (:data:`~assembly_sim.evaluation.assess.PhysicsJudge`); None: the real one.
         hull_cache: hull cache folder of the real judge (None: its default root).
         timeout: seconds one task may run in a worker before it is stopped and reported as
             failed; None: no limit. Not enforced by :func:`run_serial`.
     """
 
-    judge: Judge | None = None
+    judge: PhysicsJudge | None = None
     hull_cache: str | None = None
     timeout: float | None = DEFAULT_TASK_TIMEOUT
 

@@ -34,7 +34,7 @@ from tqdm import tqdm
 
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
-from assembly_sim.evaluation.assess import EvalOptions, Judge
+from assembly_sim.evaluation.assess import EvalOptions, PhysicsJudge
 from assembly_sim.evaluation.executors import (
     DEFAULT_TASK_TIMEOUT,
     TaskSettings,
@@ -97,8 +97,9 @@ def _stderr(message: str) -> None:
 def _check_options(options: EvalOptions, workers: int, task_timeout: float | None) -> None:
     if workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
-    if not math.isfinite(options.settle_seconds) or options.settle_seconds < 0:
-        raise UserError(f"--settle-seconds must be >= 0, got {options.settle_seconds}")
+    settle = options.physics_config.settle_seconds
+    if not math.isfinite(settle) or settle < 0:
+        raise UserError(f"--settle-seconds must be >= 0, got {settle}")
     if options.mode not in ("manual_pa", "image_pa"):
         raise UserError(f"unknown metrics mode {options.mode!r}")
     if not math.isfinite(options.threshold) or options.threshold <= 0:
@@ -147,7 +148,7 @@ def run_evaluation(
     workers: int = 1,
     ray_address: str | None = None,
     overwrite: bool = False,
-    judge: Judge | None = None,
+    judge: PhysicsJudge | None = None,
     progress: bool = True,
     log: Callable[[str], None] = _stderr,
     isolate: bool | None = None,
@@ -165,7 +166,7 @@ def run_evaluation(
         workers: processes (1 runs in this process); with Ray, the local instance's CPUs.
         ray_address: a Ray cluster address, or ``"local"``; None uses the local process pool.
         overwrite: discard results of a different run instead of refusing.
-        judge: physics judge ``(assembly, poses, settle_seconds) -> P`` (default: the real one).
+        judge: physics judge (:data:`~assembly_sim.evaluation.assess.PhysicsJudge`; default: the real one).
         progress: show a tqdm bar.
         log: where warnings and per-assembly failures go.
         isolate: evaluate in worker processes even with ``workers == 1``, so that a native crash

@@ -12,10 +12,13 @@ What it does, in order (DESIGN "Physics validation"):
    the ground truth's own pairs are the product's joints; an assembly judged without a
    reference has its pairs explained when they reach no deeper than ``joint_depth``;
 4. the contact graph: connected, rooted;
-5. jointed stability by static equilibrium (:mod:`~assembly_sim.physics.statics`);
-6. welded and free settling in PyBullet on the collision hulls (when those modes are asked for);
+5. jointed stability by static equilibrium (:mod:`~assembly_sim.physics.statics`): joints of
+   limited strength, gravity and the service load;
+6. welded stability, the same equilibrium with every contact a joint of unlimited strength and
+   gravity only (each welded component is one rigid body: exact, and no simulation needed);
    a new interpenetration is no joint: it is neither welded nor holds in the jointed mode;
-7. ``plausible``: no new interpenetrating pair, connected, rooted, jointed-stable.
+7. free settling in PyBullet on the collision hulls (loose parts, when that mode is asked for);
+8. ``plausible``: no new interpenetrating pair, connected, rooted, jointed-stable.
 
 The surfaces come from the parts' own meshes (memoised per process), the hulls from a
 :class:`~assembly_sim.physics.collision.HullCache`; one PyBullet client serves every settling run.
@@ -23,6 +26,7 @@ The surfaces come from the parts' own meshes (memoised per process), the hulls f
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -70,8 +74,8 @@ class Judge:
 
     @property
     def simulates(self) -> bool:
-        """Whether a settling mode (welded, free) is asked for: those need collision hulls."""
-        return "welded" in self.config.modes or "free" in self.config.modes
+        """Whether the free mode (simulated settling, on collision hulls) is asked for."""
+        return "free" in self.config.modes
 
     @property
     def cache(self) -> HullCache:
@@ -146,11 +150,10 @@ class Judge:
         v = Verdict(lowered_by=float(lowest), start_poses=lowered.tolist())
         self._interpenetration(v, query, reference, own_reference)
         self._contacts(v, query)
-        if "jointed" in cfg.modes:
-            self._jointed(v, surfaces, lowered, query, idx)
+        self._statics(v, surfaces, lowered, query, idx)
         if self.simulates:
             if hulls is None:
-                raise ValueError("the welded and free modes need the parts' collision hulls")
+                raise ValueError("the free mode needs the parts' collision hulls")
             self._settle(v, hulls, lowered, idx)
         v.plausible = bool(
             not v.new_interpenetrating_pairs and v.connected and v.rooted and v.jointed_stable is not False
@@ -197,33 +200,44 @@ class Judge:
         v.connected = len(comps) <= 1
         v.rooted = not v.unrooted_parts
 
-    def _jointed(
+    def _statics(
         self, v: Verdict, surfaces: list[PartSurface], poses: np.ndarray, query: SurfaceQuery, idx: list[int]
     ) -> None:
+        """Jointed and welded stability: static equilibrium of the parts (an LP each)."""
         cfg = self.config
         n = len(surfaces)
-        masses = np.zeros(n)
-        coms = np.zeros((n, 3))
-        up_area = np.zeros(n)
-        up_point = np.zeros((n, 3))
+        masses, coms = np.zeros(n), np.zeros((n, 3))
         for i in idx:
-            s = surfaces[i]
             rot = P.quat_to_matrix(poses[i, 3:])
-            masses[i] = DENSITY * s.volume
-            coms[i] = rot @ s.com + poses[i, :3]
-            up_area[i], up_point[i] = _upward_surface(s, rot, poses[i, :3], cfg.contact_distance)
-        total_weight = float(masses[idx].sum() * GRAVITY)
-        loads = np.zeros(n)
-        if up_area.sum() > 0:
-            loads = cfg.service_load * total_weight * up_area / up_area.sum()
+            masses[i] = DENSITY * surfaces[i].volume
+            coms[i] = rot @ surfaces[i].com + poses[i, :3]
         bad = _pairs(v.new_interpenetrating_pairs)
-        joints = {pair: g.patch_i for pair, g in query.pairs.items()
-                  if g.patch_i is not None and pair not in bad}
-        res = static_equilibrium(masses, coms, loads, up_point, joints, query.ground, idx,
-                                 cfg.friction, cfg.joint_strength)
-        v.jointed_stable = res.stable
-        v.joint_utilisation = res.utilisation
-        v.unsupported_parts = res.unsupported
+        contacts = {pair: g.patch_i for pair, g in query.pairs.items()
+                    if g.patch_i is not None and pair not in bad}
+        if "jointed" in cfg.modes:
+            up_area, up_point = np.zeros(n), coms.copy()
+            for i in idx:
+                rot = P.quat_to_matrix(poses[i, 3:])
+                up_area[i], up_point[i] = _upward_surface(surfaces[i], rot, poses[i, :3],
+                                                          cfg.contact_distance)
+            loads = np.zeros(n)
+            if up_area.sum() > 0:
+                loads = cfg.service_load * float(masses[idx].sum() * GRAVITY) * up_area / up_area.sum()
+            res = static_equilibrium(masses, coms, loads, up_point, contacts, query.ground, idx,
+                                     cfg.friction, cfg.joint_strength)
+            v.jointed_stable = res.stable
+            v.joint_utilisation = res.utilisation
+            v.unsupported_parts = res.unsupported
+        if "welded" in cfg.modes:
+            # Every contact rigid: each contact point is a joint of unlimited strength, so each
+            # welded component is one rigid body and the question is whether it stands.
+            rigid = {pair: dataclasses.replace(c, joint_points=c.support_points,
+                                               joint_areas=np.ones(len(c.support_points)))
+                     for pair, c in contacts.items()}
+            res = static_equilibrium(masses, coms, np.zeros(n), coms, rigid, query.ground, idx,
+                                     cfg.friction, np.inf)
+            v.welded_stable = res.stable
+            v.welded_components = components(idx, sorted(rigid))
 
     def _settle(self, v: Verdict, hulls: list[list[Hull]], poses: np.ndarray, idx: list[int]) -> None:
         from assembly_sim.physics.stability import lower_to_ground, settle
@@ -235,23 +249,10 @@ class Judge:
         kw = dict(seconds=cfg.settle_seconds, indices=idx, scene=self.scene, stop_when_displaced=cfg.fast,
                   displacement_threshold=cfg.displacement_threshold,
                   rotation_threshold_deg=cfg.rotation_threshold_deg)
-        if "welded" in cfg.modes:
-            bad = _pairs(v.new_interpenetrating_pairs)
-            welds = [pair for pair in _pairs(v.contact_edges) if pair not in bad]
-            welded = settle(hulls, start, "welded", weld_pairs=sorted(welds), **kw)
-            v.welded_stable = welded.stable
-            v.welded_exploded = welded.exploded
-            v.welded_max_displacement = float(welded.displacement[idx].max())
-            v.welded_max_rotation_deg = float(welded.rotation_deg[idx].max())
-            v.welded_displaced_parts = welded.displaced_parts
-            v.welded_components = welded.groups
-            v.final_poses_welded = welded.final_poses.tolist()
-            v.settle_steps_welded = welded.steps
-            v.welded_truncated = bool(cfg.fast and not welded.stable)
         if "free" in cfg.modes:
             free = settle(hulls, start, "free", **kw)
             v.free_stable = free.stable
-            v.free_exploded = free.exploded
+            v.exploded = free.exploded
             v.max_displacement = float(free.displacement[idx].max())
             v.mean_displacement = float(free.displacement[idx].mean())
             v.max_rotation_deg = float(free.rotation_deg[idx].max())
@@ -259,7 +260,6 @@ class Judge:
             v.final_poses_free = free.final_poses.tolist()
             v.settle_steps_free = free.steps
             v.free_truncated = bool(cfg.fast and not free.stable)
-        v.exploded = bool(v.welded_exploded or v.free_exploded)
 
 
 def _pairs(pairs: list) -> set[tuple[int, int]]:
@@ -269,16 +269,15 @@ def _pairs(pairs: list) -> set[tuple[int, int]]:
 def _upward_surface(s: PartSurface, rot: np.ndarray, t: np.ndarray, eps: float) -> tuple[float, np.ndarray]:
     """Area of a posed part's upward-facing surface and its centroid (world).
 
-    A sample faces up when its face is horizontal and just above it is outside the part; asking
-    the part itself (not the sign of the normal) keeps this right for badly wound open meshes.
+    A sample faces up when its face is horizontal and its outward normal points up; for an open
+    mesh, whose normals may be wound either way, when just above it is outside the part.
     """
     nz = s.normals @ rot[2]
-    cand = (np.abs(nz) >= _COS) & (s.areas > 0.0)
+    cand = (nz >= _COS if s.closed else np.abs(nz) >= _COS) & (s.areas > 0.0)
     if not cand.any():
         return 0.0, rot @ s.com + t
     pts = s.points[cand]
-    above = pts + eps * rot[2]  # world up, in the canonical frame
-    up = ~s.inside(above)
+    up = np.ones(len(pts), dtype=bool) if s.closed else ~s.inside(pts + eps * rot[2])  # rot[2]: world up
     if not up.any():
         return 0.0, rot @ s.com + t
     areas = s.areas[cand][up]

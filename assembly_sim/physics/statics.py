@@ -15,11 +15,14 @@ Loads on each part: its weight (density 600 kg/m^3, g = 9.81, at its centre of m
 upward-facing free surfaces in proportion to their area (a person on a seat, books on a
 shelf), each part taking its share at the centroid of its upward surface.
 
-The linear program (``scipy.optimize.linprog``, HiGHS) finds contact forces that put every part
-in force and torque equilibrium while using the smallest fraction ``s`` of the joints' capacity.
-The assembly is jointed-stable when such forces exist with ``s <= 1``; ``s`` is reported as the
-**joint utilisation** (infinite when no forces balance the loads at all: a part with nothing to
-rest on, an assembly that tips over its footprint). It is deterministic and takes milliseconds.
+The linear program (``scipy.optimize.linprog``, HiGHS dual simplex) looks for contact forces
+that put every part in force and torque equilibrium with every joint within its capacity
+(variable bounds, so the program stays small: 6 equations a part), using the joints as little
+as it can (the sum of each pull over its capacity). The assembly is jointed-stable when such
+forces exist; the largest fraction of a joint point's capacity they use is reported as the
+**joint utilisation** (infinite when no forces balance the loads: a part with nothing to rest
+on, an assembly that tips over its footprint, a joint that would need more than its capacity).
+It is deterministic and takes a few milliseconds.
 """
 
 from __future__ import annotations
@@ -39,8 +42,8 @@ class StaticsResult:
     """Outcome of :func:`static_equilibrium`.
 
     Attributes:
-        utilisation: smallest fraction of the joints' capacity that balances every load
-            (``inf`` when nothing does).
+        utilisation: the largest fraction of a joint point's capacity used by balancing forces
+            that use the joints least (``inf`` when no forces within capacity balance the loads).
         unsupported: parts that no contact force can hold (their loads meet no contact);
             empty when the problem is feasible.
     """
@@ -51,7 +54,7 @@ class StaticsResult:
     @property
     def stable(self) -> bool:
         """The loads are carried within the joints' capacity."""
-        return bool(self.utilisation <= 1.0)
+        return bool(np.isfinite(self.utilisation))
 
 
 def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,75 +89,71 @@ def static_equilibrium(
         joint_strength: joint capacity per unit contact area (Pa).
     """
     index = {p: k for k, p in enumerate(parts)}
-    rows, cols, vals = [], [], []
-    bounds: list[tuple[float, float | None]] = []
-    cap_rows: list[tuple[int, float]] = []  # (column of an adhesion variable, its capacity)
-    col = 0
-
-    def add_force(part: int, sign: float, point: np.ndarray, direction: np.ndarray, column: int) -> None:
-        r = index[part] * 6
-        arm = point - coms[part]
-        torque = np.cross(arm, direction)
-        for axis in range(3):
-            rows.extend((r + axis, r + 3 + axis))
-            cols.extend((column, column))
-            vals.extend((sign * direction[axis], sign * torque[axis]))
-
-    def add_contact(i: int, j: int | None, patch: ContactPatch) -> None:
-        nonlocal col
-        t1, t2 = _tangents(patch.support_normals)
-        for k in range(len(patch.support_points)):
-            n, x = patch.support_normals[k], patch.support_points[k]
-            for d in (t1[k], -t1[k], t2[k], -t2[k]):
-                g = n + friction * d
-                add_force(i, 1.0, x, g, col)
-                if j is not None:
-                    add_force(j, -1.0, x, g, col)
-                bounds.append((0.0, None))
-                col += 1
-        for k in range(len(patch.joint_points)):
-            x = patch.joint_points[k]
-            for e in np.eye(3):
-                add_force(i, 1.0, x, e, col)
-                add_force(j, -1.0, x, e, col)
-                bounds.append((None, None))
-                cap_rows.append((col, joint_strength * float(patch.joint_areas[k])))
-                col += 1
-
-    for (i, j), patch in joints.items():
-        if i in index and j in index:
-            add_contact(i, j, patch)
-    for i, patch in ground.items():
-        if i in index:
-            add_contact(i, None, patch)
-    s_col = col
-    bounds.append((0.0, None))
-    n_var = col + 1
+    contacts = [(i, j, c) for (i, j), c in joints.items() if i in index and j in index]
+    contacts += [(i, -1, c) for i, c in ground.items() if i in index]
+    # Support columns: 4 friction-pyramid generators per support point.
+    sp = [(np.full(len(c.support_points), i), np.full(len(c.support_points), j), c.support_points,
+           c.support_normals) for i, j, c in contacts]
+    jp = [(np.full(len(c.joint_points), i), np.full(len(c.joint_points), j), c.joint_points,
+           c.joint_areas) for i, j, c in contacts if len(c.joint_points)]
+    # One column per force direction: (part i, other part j or -1, point, unit direction on i).
+    cols: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    if sp:
+        si, sj, sx, sn = (np.concatenate(a) for a in zip(*sp, strict=True))
+        t1, t2 = _tangents(sn)
+        gens = np.stack([sn + friction * d for d in (t1, -t1, t2, -t2)], axis=1)  # (S, 4, 3)
+        cols.append((np.repeat(si, 4), np.repeat(sj, 4), np.repeat(sx, 4, axis=0), gens.reshape(-1, 3)))
+    n_support = sum(len(c[0]) for c in cols)
+    caps = np.zeros(0)
+    if jp:
+        ji, jj, jx, ja = (np.concatenate(a) for a in zip(*jp, strict=True))
+        pulls = np.tile(np.concatenate([np.eye(3), -np.eye(3)]), (len(ji), 1))  # +-x, +-y, +-z
+        cols.append((np.repeat(ji, 6), np.repeat(jj, 6), np.repeat(jx, 6, axis=0), pulls))
+        caps = np.repeat(joint_strength * ja, 6)
+    rows, colidx, vals = [], [], []
+    if cols:
+        owner, other, point, direction = (np.concatenate(a) for a in zip(*cols, strict=True))
+        col = np.arange(len(owner))
+        for part, sign in ((owner, 1.0), (other, -1.0)):
+            keep = part >= 0  # the floor (-1) has no equations
+            if not keep.any():
+                continue
+            r = 6 * np.array([index[int(p)] for p in part[keep]])
+            d = sign * direction[keep]
+            torque = np.cross(point[keep] - coms[part[keep]], d)
+            for axis in range(3):
+                rows += [r + axis, r + 3 + axis]
+                colidx += [col[keep], col[keep]]
+                vals += [d[:, axis], torque[:, axis]]
+    n_var = n_support + len(caps)
     rhs = np.zeros(6 * len(parts))
     down = np.array([0.0, 0.0, -1.0])
     for p in parts:
         r = index[p] * 6
-        weight = masses[p] * GRAVITY * down
         load = loads[p] * down
-        rhs[r:r + 3] = -(weight + load)
+        rhs[r:r + 3] = -(masses[p] * GRAVITY * down + load)
         rhs[r + 3:r + 6] = -np.cross(load_points[p] - coms[p], load)
-    a_eq = coo_matrix((vals, (rows, cols)), shape=(6 * len(parts), n_var)).tocsr()
+    if not n_var:  # nothing touches anything: only a weightless, unloaded world stands
+        ok = not np.any(rhs)
+        return StaticsResult(0.0 if ok else float("inf"), [] if ok else list(parts))
     # Forces in units of the largest load, so HiGHS's absolute tolerances are relative ones.
     scale = max(float(np.abs(rhs).max(initial=0.0)), 1e-12)
-    # |adhesion| <= s * capacity, as two rows per variable.
-    ub_rows, ub_cols, ub_vals = [], [], []
-    for r, (c, cap) in enumerate(cap_rows):
-        ub_rows.extend((2 * r, 2 * r, 2 * r + 1, 2 * r + 1))
-        ub_cols.extend((c, s_col, c, s_col))
-        ub_vals.extend((1.0, -cap / scale, -1.0, -cap / scale))
-    a_ub = b_ub = None
-    if cap_rows:
-        a_ub = coo_matrix((ub_vals, (ub_rows, ub_cols)), shape=(2 * len(cap_rows), n_var)).tocsr()
-        b_ub = np.zeros(2 * len(cap_rows))
+    a_eq = coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colidx))), shape=(6 * len(parts), n_var)
+    ).tocsr()
+    # Joint pulls within their capacity (bounds, not rows: the LP stays small), used as little as
+    # possible relative to capacity; pushes are free.
+    bounds = np.zeros((n_var, 2))
+    bounds[:, 1] = np.inf
     cost = np.zeros(n_var)
-    cost[s_col] = 1.0
-    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=rhs / scale, bounds=bounds, method="highs")
+    if len(caps):
+        bounds[n_support:, 1] = caps / scale
+        cost[n_support:] = scale / np.maximum(caps, 1e-300)
+    res = linprog(cost, A_eq=a_eq, b_eq=rhs / scale, bounds=bounds, method="highs-ds")
     if res.status == 0:
-        return StaticsResult(float(res.x[s_col]), [])
+        used = res.x[n_support:] * scale / np.maximum(caps, 1e-300)
+        pull = used.reshape(-1, 6)
+        per_point = np.abs(pull[:, :3] - pull[:, 3:]).max(axis=1, initial=0.0)
+        return StaticsResult(float(per_point.max(initial=0.0)), [])
     touched = {i for pair in joints for i in pair} | set(ground)
     return StaticsResult(float("inf"), sorted(p for p in parts if p not in touched))

@@ -32,6 +32,7 @@ MIN_SAMPLES = 400
 MAX_SAMPLES = 12000
 # Relative to the mesh's bounding-box diagonal: vertices closer than this are one vertex.
 MERGE_TOLERANCE = 1e-6
+EXACT_WINDING_FACES = 64
 _MEMO_SIZE = 4096
 
 
@@ -74,7 +75,10 @@ class PartSurface:
 
         if not len(queries):
             return np.zeros(0)
-        return igl.fast_winding_number(self.vertices, self.faces, np.ascontiguousarray(queries, np.float64))
+        q = np.ascontiguousarray(queries, np.float64)
+        if len(self.faces) <= EXACT_WINDING_FACES:  # exact is cheaper than the tree for a box
+            return igl.winding_number(self.vertices, self.faces, q)
+        return igl.fast_winding_number(self.vertices, self.faces, q)
 
     def inside(self, queries: np.ndarray) -> np.ndarray:
         """``(Q,)`` bool: strictly inside the surface (``|w| > 0.5``)."""

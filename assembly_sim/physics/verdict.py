@@ -55,7 +55,8 @@ class Verdict:
         "mean", "fraction of the joints' capacity the loads need (null: nothing balances them)")
     unsupported_parts: list = _record("count", "parts that no contact can hold", [])
     contact_area: float = _record("mean", "total face-contact area between parts", 0.0)
-    welded_stable: bool | None = _record("rate", "every contact rigid: the whole stands on the floor")
+    welded_stable: bool | None = _record(
+        "rate", "every contact a rigid joint, gravity only: the welded whole stands on the floor")
     free_stable: bool | None = _record("rate", "loose parts under gravity stay where they are")
     max_displacement: float | None = _record("mean", "free settling: farthest a part moved")
     mean_displacement: float | None = _record("mean", "free settling: mean distance moved")
@@ -70,18 +71,10 @@ class Verdict:
     lowered_by: float = _detail("how far the assembly was moved down to stand on the floor", 0.0)
     start_poses: list = _detail("(N, 7) poses after lowering", [])
     final_poses_free: list = _detail("(N, 7) poses after free settling", [])
-    final_poses_welded: list = _detail("(N, 7) poses after welded settling", [])
-    welded_components: list = _detail("part groups simulated as one body each", [])
-    welded_displaced_parts: list = _detail("welded settling: parts displaced", [])
-    welded_max_displacement: float | None = _detail("welded settling: farthest a part moved")
-    welded_max_rotation_deg: float | None = _detail("welded settling: largest turn (degrees)")
-    exploded: bool = _detail("a settling run blew up (NaN, ejection)", False)
-    free_exploded: bool = _detail("free settling blew up", False)
-    welded_exploded: bool = _detail("welded settling blew up", False)
+    welded_components: list = _detail("part groups that every contact welds into one body each", [])
+    exploded: bool = _detail("free settling blew up (NaN, ejection)", False)
     settle_steps_free: int = _detail("time steps of free settling", 0)
-    settle_steps_welded: int = _detail("time steps of welded settling", 0)
     free_truncated: bool = _detail("fast mode stopped free settling at the first displaced part", False)
-    welded_truncated: bool = _detail("fast mode stopped welded settling at the first displaced part", False)
 
     def record(self) -> dict[str, Any]:
         """The record P: the record fields as plain JSON types."""

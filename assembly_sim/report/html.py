@@ -292,7 +292,7 @@ def build_report(
         parts += [
             f"<h2>Worst assemblies ({len(cards)} of {len(records)})</h2>",
             '<p class="note">Ground truth, prediction as placed (lowered onto the ground), and after '
-            "welded settling; parts in a new interpenetration or held by nothing in red.</p>",
+            "free settling; parts in a new interpenetration or held by nothing in red.</p>",
             f'<p class="note">{html.escape(picture_note)}</p>' if picture_note else "",
             *cards,
         ]
@@ -309,8 +309,8 @@ def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[s
     off = offending_parts(rec)
     bad = sorted(set(off["interpenetrating"]) | set(off["unsupported"]))
     pred_det = (det or {}).get("prediction") or {}
-    before = pred_det.get("start_poses")
-    after = pred_det.get("final_poses_welded") or pred_det.get("final_poses_free")
+    before = pred_det.get("start_poses") or None  # empty: the judge ran no geometry
+    after = pred_det.get("final_poses_free") or None
     if before is None:
         before = _prediction_poses(out, run, asm)
         after = None
