@@ -14,6 +14,8 @@ The pieces, for any command (``evaluate``, ``decompose``, ``render``, ``demo``, 
   with its own children, see :func:`kill_group`).
 - :func:`sigint_ignored`: start worker processes under it, so a Ctrl-C during their start-up
   cannot reach them before :func:`child_setup` runs.
+- :func:`deferred`: a block that a signal does not cut in two (say, appending a record to a file
+  and to the in-memory list a summary is written from); the interrupt is raised as it ends.
 
 Finished work is the caller's business: write results atomically as they finish, and a rerun
 resumes from them.
@@ -37,6 +39,8 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _lock = threading.RLock()  # re-entrant: the handler may run while the main thread holds it
 _children: set[subprocess.Popen] = set()
 _stop_signal: int | None = None
+_defer_depth = 0
+_deferred: int | None = None
 
 
 class Interrupted(KeyboardInterrupt):
@@ -82,11 +86,33 @@ def request_stop(signum: int = signal.SIGINT) -> None:
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
+    global _deferred
     if _stop_signal is not None:  # a second signal: the user insists, or cleanup hangs
         request_stop(signum)
         os._exit(128 + signum)
     request_stop(signum)
+    if _defer_depth:
+        _deferred = signum  # raised when the deferred block ends
+        return
     raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """A block of the main thread that a signal does not interrupt: it is raised as it ends.
+
+    Keep such blocks short (a few writes): the stop is delayed by as long as they take. Children
+    are still killed at once.
+    """
+    global _defer_depth, _deferred
+    _defer_depth += 1
+    try:
+        yield
+    finally:
+        _defer_depth -= 1
+    if _defer_depth == 0 and _deferred is not None:
+        signum, _deferred = _deferred, None
+        raise Interrupted(signum)
 
 
 @contextlib.contextmanager
@@ -98,10 +124,12 @@ def handle_signals() -> Iterator[None]:
     interrupted block it stays set, so that threads of the interrupted work still running see it
     (:func:`clear_stop` clears it).
     """
+    global _defer_depth, _deferred
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     clear_stop()
+    _defer_depth, _deferred = 0, None
     previous = {s: signal.signal(s, _handler) for s in SIGNALS}
     try:
         yield

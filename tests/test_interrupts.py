@@ -225,3 +225,23 @@ def test_demo_stops_within_seconds_in_its_evaluation_and_a_rerun_resumes(tmp_pat
     assert again.returncode == 0, again.stderr
     assert "resuming" in again.stderr and results.read_text().splitlines()[: len(kept)] == kept
     assert len(results.read_text().splitlines()) == 6 and (out / "evaluation" / "report.html").exists()
+
+
+def test_a_signal_in_a_deferred_block_is_raised_as_the_block_ends():
+    from assembly_sim import interrupt
+
+    done = []
+    with pytest.raises(interrupt.Interrupted) as info, interrupt.handle_signals():
+        with interrupt.deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # the handler has run by now; the block goes on
+            done.append("rest of the block")
+        done.append("after the block")  # never reached
+    assert done == ["rest of the block"] and info.value.exit_status == 143
+    assert interrupt.stop_requested()  # threads of the interrupted work still see it
+    interrupt.clear_stop()
+    with pytest.raises(interrupt.Interrupted) as info, interrupt.handle_signals():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+    assert info.value.exit_status == 130
+    interrupt.clear_stop()

@@ -32,7 +32,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from assembly_sim import atomic_io
+from assembly_sim import atomic_io, interrupt
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.assess import EvalOptions, PhysicsJudge
 from assembly_sim.evaluation.executors import (
@@ -244,10 +244,11 @@ def run_evaluation(
             else:
                 rec, details = result
                 rec = {**rec, DIGEST_KEY: digests.pop(asm_id)}
-                if details is not None:
-                    atomic_io.append_jsonl(out / DETAILS, details)
-                atomic_io.append_jsonl(results_path, rec)
-                records.append(rec)
+                with interrupt.deferred():  # the summary written on a stop counts what the file holds
+                    if details is not None:
+                        atomic_io.append_jsonl(out / DETAILS, details)
+                    atomic_io.append_jsonl(results_path, rec)
+                    records.append(rec)
             bar.update(1)
     finally:
         bar.close()
