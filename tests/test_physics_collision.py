@@ -5,7 +5,13 @@ import pytest
 import trimesh
 
 from assembly_sim.physics import collision
-from assembly_sim.physics.collision import HullCache, decompose_mesh, decompose_meshes, is_convex
+from assembly_sim.physics.collision import (
+    HullCache,
+    concavity,
+    decompose_mesh,
+    decompose_meshes,
+    simple_hulls,
+)
 from tests.common import box_table
 from tests.physics_scenes import l_shape
 
@@ -39,12 +45,20 @@ def test_convex_meshes_skip_coacd(monkeypatch):
     assert v.dtype == np.float64 and f.dtype == np.int64 and v.shape[1] == f.shape[1] == 3
 
 
-def test_is_convex():
+def test_near_convex_parts_and_convex_pieces_need_no_coacd():
     box = trimesh.creation.box((1, 1, 1))
-    assert is_convex(box.vertices, box.faces)
+    assert concavity(box.vertices, box.faces) == pytest.approx(0.0, abs=1e-12)
+    assert simple_hulls(box.vertices, box.faces[:-1])[1] == "convex"  # open: still its own hull
     lm = l_shape()
-    assert not is_convex(lm.vertices, lm.faces)
-    assert not is_convex(box.vertices, box.faces[:-1])  # open mesh: its volume means nothing
+    assert concavity(lm.vertices, lm.faces, lm.sample(2000, seed=0)) > 0.05  # the notch
+    assert simple_hulls(lm.vertices, lm.faces) is None
+    # Two separate bars in one part (a frame of pieces): one hull each.
+    a, b = trimesh.creation.box((0.4, 0.1, 0.1)), trimesh.creation.box((0.1, 0.4, 0.1))
+    b.apply_translation((0.5, 0.5, 0.0))
+    two = trimesh.util.concatenate([a, b])
+    hulls, method = simple_hulls(two.vertices, two.faces)
+    assert method == "pieces" and len(hulls) == 2
+    assert _volume(hulls) == pytest.approx(a.volume + b.volume, rel=1e-9)
 
 
 def test_concave_mesh_goes_through_coacd():
@@ -88,7 +102,7 @@ def test_cache_hit_does_not_run_coacd(tmp_path, monkeypatch):
 def test_key_depends_on_mesh_and_parameters(tmp_path):
     box = trimesh.creation.box((1, 1, 1))
     a = HullCache(tmp_path)
-    b = HullCache(tmp_path, params={"threshold": 0.1})
+    b = HullCache(tmp_path, params={"threshold": 0.2})
     assert a.key(box.vertices, box.faces) != b.key(box.vertices, box.faces)
     assert a.key(box.vertices, box.faces) != a.key(box.vertices * 1.01, box.faces)
     assert a.key(box.vertices, box.faces) == HullCache(tmp_path / "other").key(box.vertices, box.faces)

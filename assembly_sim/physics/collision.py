@@ -1,10 +1,15 @@
 """Collision geometry: CoACD convex decomposition with a content-addressed on-disk cache.
 
-- :func:`decompose_mesh` / :func:`decompose_meshes`: a part mesh -> convex hulls. A mesh that is
-  already convex (watertight, volume within 0.1 % of its convex hull's) skips CoACD and is its own
-  hull; otherwise CoACD runs in a subprocess with a timeout (it can abort the process on a bad
-  mesh). A failure falls back to the mesh's convex hull with a warning that says why (a timeout,
-  or how the subprocess died and the last line it wrote to stderr), never an exception.
+- :func:`decompose_mesh` / :func:`decompose_meshes`: a part mesh -> convex hulls. The hulls only
+  serve the broadphase and the free-settling simulation (the judge's geometry is the surface), so
+  they are as cheap as that allows (:func:`simple_hulls`): a near-convex part (its surface within
+  ``NEAR_CONVEX`` of its diagonal from its convex hull's boundary: a plank, a panel with a
+  shallow groove, a tube; 233 of the 260 real IKEA parts) is its own hull; a part made of a few
+  near-convex pieces (a frame of separate bars) gets one hull per piece; only the rest goes to
+  CoACD, with settings measured for that use (``COACD_PARAMS``). CoACD runs in subprocesses
+  (one per core for several meshes) with a timeout (it can abort the process on a bad mesh). A
+  failure falls back to the mesh's convex hull with a warning that says why (a timeout, or how
+  the subprocess died and the last line it wrote to stderr), never an exception.
 - :class:`HullCache`: hulls cached on disk under a key that hashes (mesh vertex and face bytes,
   CoACD parameters, cache format version). Entries are ``.npz`` (no pickle) written atomically,
   so worker processes can fill one cache at once; a corrupt or truncated entry (unreadable,
@@ -34,7 +39,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
 
 from assembly_sim import atomic_io
 from assembly_sim.interrupt import ChildResult, run_child
@@ -43,21 +47,25 @@ from assembly_sim.physics.shape import Hull, clean_hull, hulls_key, obj_text
 if TYPE_CHECKING:
     from assembly_sim.assembly import Assembly, Part
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
+# Measured on the 63 real IKEA parts that are not near-convex (scripts/bench_physics.py --real):
+# CoACD's defaults (threshold 0.05, 150 MCTS iterations) take 4-13 s a part for hulls the
+# free-settling simulation does not need; these take a median 2 s for a median 3 hulls.
 # Fixed seed: CoACD is deterministic for a given seed, so the cache is reproducible.
 COACD_PARAMS: dict[str, Any] = {
-    "threshold": 0.05,
-    "max_convex_hull": -1,
+    "threshold": 0.1,
+    "max_convex_hull": 16,
     "preprocess_mode": "auto",
-    "resolution": 2000,
-    "mcts_nodes": 20,
-    "mcts_iterations": 150,
-    "mcts_max_depth": 3,
+    "resolution": 1000,
+    "mcts_nodes": 10,
+    "mcts_iterations": 50,
+    "mcts_max_depth": 2,
     "merge": True,
     "seed": 0,
 }
 DEFAULT_TIMEOUT = 120.0
-CONVEX_TOLERANCE = 1e-3
+NEAR_CONVEX = 0.03
+MAX_PIECE_HULLS = 32
 _MEMORY_SIZE = 4096
 
 
@@ -81,16 +89,48 @@ def convex_hull_of(vertices: np.ndarray) -> Hull:
     return hull
 
 
-def is_convex(vertices: np.ndarray, faces: np.ndarray, tol: float = CONVEX_TOLERANCE) -> bool:
-    """True when a closed mesh's volume equals its convex hull's within ``tol`` (relative)."""
-    mesh = trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
-    if not (mesh.is_watertight and mesh.is_winding_consistent):
-        return False
-    hull = clean_hull(mesh.vertices)
-    if hull is None:
-        return False
-    hull_volume = trimesh.Trimesh(*hull, process=False).volume
-    return abs(abs(mesh.volume) - hull_volume) <= tol * hull_volume
+def concavity(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray | None = None) -> float:
+    """Largest distance of a mesh's surface (``points``, default its vertices) from its convex
+    hull's boundary, over the mesh's bounding-box diagonal (0 for a convex mesh). Needs no
+    closed mesh."""
+    import igl
+
+    v = np.asarray(vertices, dtype=np.float64)
+    hull = clean_hull(v)
+    diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+    if hull is None or diag == 0.0:
+        return 0.0  # flat or degenerate: nothing to decompose
+    pts = v if points is None else np.asarray(points, dtype=np.float64)
+    d2, _, _ = igl.point_mesh_squared_distance(pts, hull[0], hull[1])
+    return float(np.sqrt(d2.max())) / diag
+
+
+def simple_hulls(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[Hull], str] | None:
+    """The hulls of a mesh that needs no CoACD, or None.
+
+    ``"convex"``: the mesh's surface (its repaired surface samples) lies within ``NEAR_CONVEX``
+    of its diagonal from its convex hull's boundary. ``"pieces"``: it is made of at most
+    ``MAX_PIECE_HULLS`` connected pieces that are each near-convex in that sense (relative to the
+    whole mesh's diagonal): one hull per piece.
+    """
+    from assembly_sim.physics.surface import part_surface, repair_mesh
+
+    surface = part_surface(vertices, faces)
+    if concavity(surface.vertices, surface.faces, surface.points) <= NEAR_CONVEX:
+        return [convex_hull_of(surface.vertices)], "convex"
+    pieces = repair_mesh(vertices, faces).split(only_watertight=False)
+    if not 1 < len(pieces) <= MAX_PIECE_HULLS:
+        return None
+    diag = float(np.linalg.norm(surface.hi - surface.lo))
+    hulls = []
+    for piece in pieces:
+        v = np.asarray(piece.vertices, dtype=np.float64)
+        samples = np.concatenate([v, piece.sample(200, seed=0)]) if piece.area > 0 else v
+        own = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+        if concavity(v, piece.faces, samples) * own > NEAR_CONVEX * diag:
+            return None
+        hulls.append(convex_hull_of(v))
+    return hulls, "pieces"
 
 
 def _run_coacd_subprocess(
@@ -123,6 +163,35 @@ def _run_coacd_subprocess(
     return results, ended
 
 
+def _run_coacd_parallel(
+    meshes: list[tuple[np.ndarray, np.ndarray]], params: dict[str, Any], timeout: float
+) -> tuple[list[list[Hull] | None], dict[int, str]]:
+    """CoACD on ``meshes`` in up to one subprocess per core, largest meshes dealt out first:
+    per mesh its hulls or None, and why each None ended."""
+    jobs = max(1, min(len(meshes), os.cpu_count() or 1))
+    order = sorted(range(len(meshes)), key=lambda k: -len(meshes[k][1]))
+    shares = [order[j::jobs] for j in range(jobs)]
+    got: list[list[Hull] | None] = [None] * len(meshes)
+    why: dict[int, str] = {}
+
+    def run(share: list[int]) -> None:
+        hulls, ended = _run_coacd_subprocess([meshes[k] for k in share], params, timeout * len(share))
+        for k, h in zip(share, hulls, strict=True):
+            if h is None and len(share) > 1:  # retried alone, so one bad mesh cannot cost the others
+                (h,), ended = _run_coacd_subprocess([meshes[k]], params, timeout)
+            got[k] = h
+            if h is None:
+                why[k] = ended.reason(timeout)
+
+    if jobs == 1:
+        run(shares[0])
+    else:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            for fut in [pool.submit(run, share) for share in shares]:
+                fut.result()
+    return got, why
+
+
 def decompose_meshes(
     meshes: list[tuple[np.ndarray, np.ndarray]],
     params: dict[str, Any] | None = None,
@@ -130,31 +199,28 @@ def decompose_meshes(
 ) -> list[tuple[list[Hull], str]]:
     """Convex decomposition of several meshes, each ``(V (n, 3), F (m, 3))``.
 
-    Convex meshes are their own hull. The others go to CoACD together in one subprocess
-    (``timeout`` seconds per mesh); if that subprocess dies, each unfinished mesh is retried
-    alone so one bad mesh cannot cost the others; a mesh CoACD still fails on gets its convex
-    hull and a warning saying why. A stop request (:mod:`assembly_sim.interrupt`) raises
-    :class:`~assembly_sim.interrupt.Interrupted` instead of retrying.
+    Meshes :func:`simple_hulls` settles need no CoACD. The others go to CoACD, spread over one
+    subprocess per core (``timeout`` seconds per mesh); if a subprocess dies, each of its
+    unfinished meshes is retried alone so one bad mesh cannot cost the others; a mesh CoACD
+    still fails on gets its convex hull and a warning saying why. A stop request
+    (:mod:`assembly_sim.interrupt`) raises :class:`~assembly_sim.interrupt.Interrupted` instead
+    of retrying.
 
     Returns:
-        per mesh ``(hulls, method)``, method one of ``"convex"``, ``"coacd"``, ``"fallback"``.
+        per mesh ``(hulls, method)``, method one of ``"convex"``, ``"pieces"``, ``"coacd"``,
+        ``"fallback"``.
     """
     params = {**COACD_PARAMS, **(params or {})}
     out: list[tuple[list[Hull], str] | None] = [None] * len(meshes)
     todo = []
     for k, (v, f) in enumerate(meshes):
-        if is_convex(v, f):
-            out[k] = ([convex_hull_of(v)], "convex")
+        simple = simple_hulls(v, f)
+        if simple is not None:
+            out[k] = simple
         else:
             todo.append(k)
     if todo:
-        got, ended = _run_coacd_subprocess([meshes[k] for k in todo], params, timeout * len(todo))
-        why = {i: ended.reason(timeout * len(todo)) for i in range(len(todo)) if got[i] is None}
-        if len(todo) > 1:
-            for i, k in enumerate(todo):
-                if got[i] is None:
-                    alone, ended = _run_coacd_subprocess([meshes[k]], params, timeout)
-                    got[i], why[i] = alone[0], ended.reason(timeout)
+        got, why = _run_coacd_parallel([meshes[k] for k in todo], params, timeout)
         for i, k in enumerate(todo):
             hulls = got[i]
             if hulls is None:
