@@ -111,7 +111,7 @@ def test_report_files_and_summary_match_the_evaluation(evaluated):
     assert len(images) == 7
     assert "report_files" not in text and 'src="http' not in text
     pictures = data["pictures"]
-    assert len(pictures) == 3 and all(p["interpenetrating"] and p["unsupported"] for p in pictures)
+    assert len(pictures) == 3 and all(p["new_interpenetrating"] and p["unsupported"] for p in pictures)
     assert len(data["assemblies"]) == 3
     # The summary table shows the overall PA.
     assert f"{summary['overall']['geometry']['pa']:.3f}" in text
@@ -190,8 +190,8 @@ def test_offending_parts():
     pred = {"interpenetrating_pairs": [[3, 1], [1, 2], [4, 5]],
             "new_interpenetrating_pairs": [[3, 1], [1, 2]], "unsupported_parts": [4, 0]}
     rec = {"physics": {"prediction": pred}}
-    assert offending_parts(rec) == {"interpenetrating": [1, 2, 3], "unsupported": [0, 4]}
-    assert offending_parts({"physics": None}) == {"interpenetrating": [], "unsupported": []}
+    assert offending_parts(rec) == {"new_interpenetrating": [1, 2, 3], "unsupported": [0, 4]}
+    assert offending_parts({"physics": None}) == {"new_interpenetrating": [], "unsupported": []}
 
 
 # ---------------------------------------------------------------- figures
@@ -252,4 +252,4 @@ def test_report_uses_the_ground_truth_run_too(dataset_root, tmp_path):
     _, data = build_report(tmp_path)
     over = data["summary"]["overall"]["physics"]
     assert over["prediction"]["free_stable"] == 1.0 == over["ground_truth"]["free_stable"]
-    assert all(not p["interpenetrating"] for p in data["pictures"])
+    assert all(not p["new_interpenetrating"] for p in data["pictures"])

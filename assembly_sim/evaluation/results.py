@@ -37,6 +37,7 @@ import numpy as np
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.summary import record_row, summary_rows
+from assembly_sim.physics.verdict import RECORD_FIELDS
 
 RESULTS = "results.jsonl"
 DETAILS = "details.jsonl"
@@ -102,8 +103,8 @@ def _index_list(v: Any, n: int, pairs: bool) -> bool:
 
 
 # P keys the report reads as part indices: pairs of them, and plain lists of them.
-_PAIR_KEYS = ("interpenetrating_pairs", "new_interpenetrating_pairs")
-_INDEX_KEYS = ("displaced_parts", "unsupported_parts")
+_PAIR_KEYS = tuple(k for k, m in RECORD_FIELDS.items() if m["lists"] == "pairs")
+_INDEX_KEYS = tuple(k for k, m in RECORD_FIELDS.items() if m["lists"] == "parts")
 
 
 def _physics_problem(which: str, p: Any, n: int) -> str | None:

@@ -11,17 +11,14 @@ from typing import Any
 import numpy as np
 
 from assembly_sim.metrics.assembly_metrics import aggregate
-from assembly_sim.physics.verdict import RECORD_KEYS, SUMMARY_KINDS
+from assembly_sim.physics.verdict import RECORD_FIELDS, RECORD_KEYS, SUMMARY_KINDS
 
 # Lists of pairs or parts summarise as the fraction of assemblies having any ("interpenetrating",
 # "new_interpenetrating", ...), every other figure as its mean (booleans average to rates).
-LIST_RATES = {
-    "interpenetrating_pairs": "interpenetrating",
-    "new_interpenetrating_pairs": "new_interpenetrating",
-    "unsupported_parts": "unsupported",
-    "displaced_parts": "displaced",
-}
+LIST_RATES = {k: m["rate"] for k, m in RECORD_FIELDS.items() if m["lists"]}
 P_MEAN_KEYS = tuple(k for k in RECORD_KEYS if SUMMARY_KINDS[k] != "count")
+SUMMARY_NAMES = {k: LIST_RATES.get(k, k) for k in RECORD_KEYS}
+"""The name of each record key's figure in summaries."""
 
 
 def _mean(values: list[Any]) -> float | None:
@@ -70,17 +67,9 @@ def summarize(records: list[dict]) -> dict[str, Any]:
     }
 
 
-TABLE_PHYSICS = (
-    "plausible",
-    "new_interpenetrating",
-    "interpenetrating",
-    "jointed_stable",
-    "connected",
-    "rooted",
-    "welded_stable",
-    "free_stable",
-    "max_penetration_depth",
-)
+TABLE_PHYSICS = tuple(SUMMARY_NAMES[k] for k, m in RECORD_FIELDS.items() if m["table"])
+"""The physics figures of the summary table, prediction beside ground truth."""
+TABLE_TITLES = {SUMMARY_NAMES[k]: m["title"] for k, m in RECORD_FIELDS.items()}
 
 
 def summary_rows(summary: dict[str, Any]) -> list[dict[str, Any]]:
@@ -121,25 +110,12 @@ def record_row(rec: dict[str, Any]) -> dict[str, Any]:
 def format_summary(summary: dict[str, Any]) -> str:
     """A plain-text table of the summary for the terminal."""
     rows = summary_rows(summary)
-    cols = [
-        "scope",
-        "n",
-        "scd",
-        "pa",
-        "sr",
-        "kt",
-        "pred_plausible",
-        "gt_plausible",
-        "pred_new_interpenetrating",
-        "pred_jointed_stable",
-        "gt_jointed_stable",
-        "pred_welded_stable",
-        "gt_welded_stable",
-        "pred_free_stable",
-        "gt_free_stable",
-    ]
-    head = ["", "n", "SCD", "PA", "SR", "KT", "plaus", "plaus(gt)", "new pen", "joint", "joint(gt)",
-            "weld", "weld(gt)", "free", "free(gt)"]
+    terminal = ("plausible", "new_interpenetrating", "jointed_stable", "welded_stable", "free_stable")
+    cols = ["scope", "n", "scd", "pa", "sr", "kt"]
+    head = ["", "n", "SCD", "PA", "SR", "KT"]
+    for k in terminal:
+        cols += [f"pred_{k}", f"gt_{k}"]
+        head += [TABLE_TITLES[k].split()[0], "(gt)"]
 
     def fmt(v: Any) -> str:
         if v is None:

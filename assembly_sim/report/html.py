@@ -27,24 +27,31 @@ from tqdm import tqdm
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation import results, summary
+from assembly_sim.physics.verdict import RECORD_FIELDS
 from assembly_sim.report import plots
 
 MAX_PICTURES = 200
 MAX_TABLE_ROWS = 2000
 
 
+OFFENDING = {k: m for k, m in RECORD_FIELDS.items() if m["offending"]}
+
+
 def offending_parts(record: dict[str, Any]) -> dict[str, list[int]]:
-    """Parts of the prediction in a new interpenetrating pair, or that nothing holds in the jointed
-    mode (``unsupported_parts``), or displaced by welded settling of the prediction."""
+    """Per offending figure of the prediction (a new interpenetrating pair, held by nothing in the
+    jointed mode: :data:`OFFENDING`), named by its summary name, the parts it names."""
     p = (record.get("physics") or {}).get("prediction") or {}
-    pen = sorted({int(i) for pair in p.get("new_interpenetrating_pairs") or [] for i in pair})
-    held = sorted(int(i) for i in p.get("unsupported_parts") or [])
-    return {"interpenetrating": pen, "unsupported": held}
+    out = {}
+    for key, meta in OFFENDING.items():
+        items = p.get(key) or []
+        parts = (i for pair in items for i in pair) if meta["lists"] == "pairs" else items
+        out[meta["rate"]] = sorted({int(i) for i in parts})
+    return out
 
 
 def _badness(record: dict[str, Any]) -> tuple:
     off = offending_parts(record)
-    n_off = len(set(off["interpenetrating"]) | set(off["unsupported"]))
+    n_off = len(set().union(*off.values()))
     geo = record["geometry"]
     pa = -math.inf if geo["pa"] is None else geo["pa"]
     scd = math.inf if geo["scd"] is None else geo["scd"]  # an overflowed distance is the largest
@@ -71,24 +78,13 @@ def _img(png: bytes, alt: str) -> str:
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
-PHYSICS_TITLES = {
-    "plausible": "plausible",
-    "new_interpenetrating": "new interpenetration",
-    "interpenetrating": "interpenetrating",
-    "jointed_stable": "jointed stable",
-    "connected": "connected",
-    "rooted": "rooted",
-    "welded_stable": "welded stable",
-    "free_stable": "free stable",
-    "max_penetration_depth": "max depth",
-}
 SUMMARY_COLUMNS = [
     ("n", "n", None),
     ("SCD ×10³", "scd", None),
     ("PA", "pa", None),
     ("SR", "sr", None),
     ("KT", "kt", None),
-    *[(PHYSICS_TITLES[k], k, "pg") for k in summary.TABLE_PHYSICS],
+    *[(summary.TABLE_TITLES[k], k, "pg") for k in summary.TABLE_PHYSICS],
 ]
 
 
@@ -118,6 +114,12 @@ def _summary_table(rows: list[dict[str, Any]]) -> str:
     )
 
 
+def _row_key(key: str) -> str:
+    """The column of a record key in :func:`~assembly_sim.evaluation.summary.record_row`, less
+    its ``pred_``/``gt_`` prefix (lists are counted)."""
+    return f"n_{key}" if RECORD_FIELDS[key]["lists"] else key
+
+
 ASSEMBLY_COLUMNS = [
     ("id", "id"),
     ("category", "category"),
@@ -126,14 +128,8 @@ ASSEMBLY_COLUMNS = [
     ("PA", "pa"),
     ("SR", "sr"),
     ("KT", "kt"),
-    ("plausible (pred/GT)", ("pred_plausible", "gt_plausible")),
-    ("new pen. pairs", "pred_n_new_interpenetrating_pairs"),
-    ("jointed stable (pred/GT)", ("pred_jointed_stable", "gt_jointed_stable")),
-    ("pen. pairs (pred/GT)", ("pred_n_interpenetrating_pairs", "gt_n_interpenetrating_pairs")),
-    ("max depth (pred/GT)", ("pred_max_penetration_depth", "gt_max_penetration_depth")),
-    ("welded stable (pred/GT)", ("pred_welded_stable", "gt_welded_stable")),
-    ("free stable (pred/GT)", ("pred_free_stable", "gt_free_stable")),
-    ("max displ. (pred/GT)", ("pred_max_displacement", "gt_max_displacement")),
+    *[(f"{m['title']}{' pairs' if m['lists'] == 'pairs' else ''} (pred/GT)",
+       (f"pred_{_row_key(k)}", f"gt_{_row_key(k)}")) for k, m in RECORD_FIELDS.items() if m["column"]],
 ]
 
 
@@ -307,7 +303,7 @@ def build_report(
 def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[str, dict[str, Any]]:
     asm = ds.get(rec["id"])
     off = offending_parts(rec)
-    bad = sorted(set(off["interpenetrating"]) | set(off["unsupported"]))
+    bad = sorted(set().union(*off.values()))
     pred_det = (det or {}).get("prediction") or {}
     before = pred_det.get("start_poses") or None  # empty: the judge ran no geometry
     after = pred_det.get("final_poses_free") or None
@@ -320,19 +316,15 @@ def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[s
         f"SCD {_fmt(geo['scd'])} · PA {_fmt(geo['pa'])} · SR {_fmt(geo['sr'])} · KT {_fmt(geo['kt'])}",
     ]
     if p:
-        lines.append(
-            f"plausible {_fmt(p.get('plausible'))} · jointed stable {_fmt(p.get('jointed_stable'))} · "
-            f"joint utilisation {_fmt(p.get('joint_utilisation'))} · "
-            f"max penetration {_fmt(p['max_penetration_depth'], 4)} · "
-            f"welded stable {_fmt(p['welded_stable'])} · "
-            f"free stable {_fmt(p['free_stable'])} · max displacement {_fmt(p['max_displacement'], 4)} · "
-            f"connected {_fmt(p['connected'])} · rooted {_fmt(p['rooted'])}"
-        )
+        lines.append(" · ".join(
+            f"{m['title']} {_fmt(len(p.get(k) or []) if m['lists'] else p.get(k), 4)}"
+            for k, m in RECORD_FIELDS.items() if m["table"]
+        ))
         labels = [asm.parts[i].label or "part" for i in range(asm.n_parts)]
-        for key, words in (("interpenetrating", "new interpenetration"), ("unsupported", "held by nothing")):
-            if off[key]:
-                names = ", ".join(f"{i} ({labels[i]})" for i in off[key])
-                lines.append(f'<span class="bad">{words}: {html.escape(names)}</span>')
+        for meta in OFFENDING.values():
+            if off[meta["rate"]]:
+                names = ", ".join(f"{i} ({labels[i]})" for i in off[meta["rate"]])
+                lines.append(f'<span class="bad">{meta["offending"]}: {html.escape(names)}</span>')
     if pred_det.get("exploded"):
         lines.append('<span class="bad">the simulation blew up (reported as unstable)</span>')
     if before is None:
