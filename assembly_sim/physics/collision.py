@@ -4,8 +4,9 @@
   serve the broadphase and the free-settling simulation (the judge's geometry is the surface), so
   they are as cheap as that allows (:func:`simple_hulls`): a near-convex part (its surface within
   ``NEAR_CONVEX`` of its diagonal from its convex hull's boundary: a plank, a panel with a
-  shallow groove, a tube; 233 of the 260 real IKEA parts) is its own hull; a part made of a few
-  near-convex pieces (a frame of separate bars) gets one hull per piece; only the rest goes to
+  shallow groove, a tube; 252 of the 260 real IKEA parts) is its own hull; a part made of
+  near-convex pieces (a frame of separate bars; 3 more) gets one hull per piece; only the rest
+  (5 real parts) goes to
   CoACD, with settings measured for that use (``COACD_PARAMS``). CoACD runs in subprocesses
   (one per core for several meshes) with a timeout (it can abort the process on a bad mesh). A
   failure falls back to the mesh's convex hull with a warning that says why (a timeout, or how
@@ -64,8 +65,8 @@ COACD_PARAMS: dict[str, Any] = {
     "seed": 0,
 }
 DEFAULT_TIMEOUT = 120.0
-NEAR_CONVEX = 0.03
-MAX_PIECE_HULLS = 32
+NEAR_CONVEX = 0.04
+MAX_PIECE_HULLS = 128
 _MEMORY_SIZE = 4096
 
 
