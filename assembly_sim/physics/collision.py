@@ -6,8 +6,7 @@
   ``NEAR_CONVEX`` of its diagonal from its convex hull's boundary: a plank, a panel with a
   shallow groove, a tube; 252 of the 260 real IKEA parts) is its own hull; a part made of
   near-convex pieces (a frame of separate bars; 3 more) gets one hull per piece; only the rest
-  (5 real parts) goes to
-  CoACD, with settings measured for that use (``COACD_PARAMS``). CoACD runs in subprocesses
+  (5 real parts) goes to CoACD, with settings measured for that use (``COACD_PARAMS``). CoACD runs in subprocesses
   (one per core for several meshes) with a timeout (it can abort the process on a bad mesh). A
   failure falls back to the mesh's convex hull with a warning that says why (a timeout, or how
   the subprocess died and the last line it wrote to stderr), never an exception.
@@ -295,12 +294,15 @@ class HullCache:
         return self.root / "obj"
 
     def key(self, vertices: np.ndarray, faces: np.ndarray) -> str:
-        """Cache key: hash of (vertex and face bytes, CoACD parameters, cache format version)."""
+        """Cache key: hash of (vertex and face bytes, CoACD parameters and the near-convex rules,
+        cache format version)."""
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         f = np.ascontiguousarray(faces, dtype=np.int64)
         h = hashlib.sha256()
         h.update(f"assembly-sim-hulls-v{CACHE_VERSION}".encode())
-        h.update(json.dumps(self.params, sort_keys=True).encode())
+        # The rules that spare CoACD decide the hulls too.
+        rules = {"near_convex": NEAR_CONVEX, "max_piece_hulls": MAX_PIECE_HULLS}
+        h.update(json.dumps({**self.params, **rules}, sort_keys=True).encode())
         h.update(np.array(v.shape + f.shape, dtype=np.int64).tobytes())
         h.update(v.tobytes())
         h.update(f.tobytes())
