@@ -8,8 +8,9 @@
   near-convex pieces (a frame of separate bars; 3 more) gets one hull per piece; only the rest
   (5 real parts) goes to CoACD, with settings measured for that use (``COACD_PARAMS``). CoACD
   runs in subprocesses (one per core for several meshes) with a timeout (it can abort the
-  process on a bad mesh). A failure falls back to the mesh's convex hull with a warning that says why (a timeout, or how
-  the subprocess died and the last line it wrote to stderr), never an exception.
+  process on a bad mesh). A failure falls back to the mesh's convex hull with a warning that
+  says why (a timeout, or how the subprocess died and the last line it wrote to stderr), never
+  an exception.
 - :class:`HullCache`: hulls cached on disk under a key that hashes (mesh vertex and face bytes,
   CoACD parameters, cache format version). Entries are ``.npz`` (no pickle) written atomically,
   so worker processes can fill one cache at once; a corrupt or truncated entry (unreadable,
