@@ -159,9 +159,9 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
     p.add_argument("--settle-seconds", type=float, default=2.0,
                    help="longest free-settling simulation (default 2.0)")
-    p.add_argument("--fast-physics", action="store_true",
-                   help="stop free settling at its first displaced part: the same verdicts, "
-                        "displacement figures become lower bounds")
+    p.add_argument("--settle-to-end", action="store_true",
+                   help="let free settling run its whole time after a part is displaced (complete "
+                        "displacement figures, 5-10x slower; by default it stops once the verdict is known)")
     p.add_argument("--physics-modes", default="jointed,welded,free", metavar="MODES",
                    help="stability modes, comma-separated (default jointed,welded,free; jointed decides "
                         "'plausible'; free is the only simulated one and the only one needing hulls)")
@@ -186,7 +186,8 @@ def _physics_config(args: argparse.Namespace):
 
     modes = tuple(m.strip() for m in args.physics_modes.split(",") if m.strip())
     try:
-        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds, fast=args.fast_physics)
+        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds,
+                             settle_to_end=args.settle_to_end)
     except ValueError as err:
         raise UserError(f"--physics-modes: {err}") from None
 
@@ -352,17 +353,19 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=5, help="number of episodes (default 5)")
     p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k (and procedural seed + k)")
     p.add_argument("--choose-order", action="store_true",
-                   help="ManualAssemblyOrder-v0: the agent also picks which part each step places")
+                   help="ManualAssemblyOrder-v1: the agent also picks which part each step places")
     p.add_argument("--physics", action=argparse.BooleanOptionalAction, default=True,
-                   help="interpenetration and settling after each placement (default: on)")
+                   help="the physics judge on the placed parts after each placement (default: on)")
+    p.add_argument("--physics-modes", default="jointed,welded", metavar="MODES", help="the judge's stability "
+                   "modes, comma-separated (default jointed,welded: static; free simulates, on hulls)")
     p.add_argument("--reward", choices=["dense", "sparse"], default="dense",
                    help="reward mode (default dense)")
-    p.add_argument("--settle-seconds", type=float, default=0.25, help="settling time per step (default 0.25)")
+    p.add_argument("--settle-seconds", type=float, default=0.25, help="free settling per step (default 0.25)")
     p.add_argument("--gif", default=None, help="write the first episode as an animated GIF")
     p.add_argument("--json", default=None, help="also write the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace existing --gif / --json files")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(func=_cmd_rollout)
+    p.set_defaults(func=_cmd_rollout, settle_to_end=False)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
@@ -372,6 +375,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
     if not math.isfinite(args.settle_seconds) or args.settle_seconds < 0:
         raise UserError(f"--settle-seconds must be >= 0, got {args.settle_seconds}")
+    modes = _physics_config(args).modes
     _output_file(args.gif, "--gif", args.overwrite)
     _output_file(args.json, "--json", args.overwrite)
     check_source(args.category, args.dataset)
@@ -387,7 +391,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         args.agent, predictions, category=args.category, dataset=args.dataset, episodes=args.episodes,
         seed=args.seed, choose_order=args.choose_order, physics=args.physics, reward_mode=args.reward,
         settle_seconds=args.settle_seconds, gif=args.gif, progress=not args.no_progress,
-        predictions_path=args.predictions,
+        predictions_path=args.predictions, physics_modes=modes,
     )
     print(format_summary(summary))
     if args.json:

@@ -3,19 +3,20 @@
 One furniture per episode, one part placed per step. The pieces it composes:
 :mod:`envs.scene` (the per-furniture data, built once in :meth:`SequentialAssemblyEnv._load_scene`
 and cached across episodes), :mod:`envs.scoring` (the group-aware geometry of each placement and
-of the finished episode), :mod:`envs.physics_check` (interpenetration and settling after each
-placement) and :mod:`envs.reward` (the reward's named terms). :meth:`_initialize_episode` only
+of the finished episode), :mod:`envs.placement_physics` (the project's physics judge on the
+placed parts after each placement, against the ground truth of their slots) and :mod:`envs.reward`
+(the reward's named terms). :meth:`_initialize_episode` only
 clears the placement state, and :meth:`evaluate` produces the per-step figures that feed ``info``
 and the reward. Subclasses choose which part an action places (:meth:`_select_part`) and what the
 observation holds (:meth:`_observation_spaces` / :meth:`_get_obs`).
 
-Physics: placed parts stay where the agent put them (each step's check rebuilds the partial
-assembly from the commanded poses, which is deterministic; settled poses are reported, not
-fed back). Penalties count only what the ground truth does not do itself: a pair that
-interpenetrates while the matched ground-truth slots do not, and a part displaced while the same
-ground-truth slots, settled alone, stay put (a manual's order can leave a part unsupported for a
-step). The physics check reads what the env hands it and returns its figures; only the env
-writes its own state.
+Physics: placed parts stay where the agent put them; after each placement the env's
+:class:`~assembly_sim.physics.judge.Judge`, built from one :class:`PhysicsConfig` (the env's
+``physics_modes`` and ``settle_seconds``), judges the placed parts at their commanded poses (a
+pure function of them: deterministic; settled poses are reported, not fed back). Penalties count
+only what the ground truth of the same slots does not do itself (a manual's order can leave a
+partial ground truth unstable for a step). :func:`envs.placement_physics.judge_placement` reads
+what the env hands it and returns its verdicts; only the env writes its own state.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from gymnasium import spaces
 from assembly_sim import pose as P
 from assembly_sim.assembly import MAX_PARTS, Assembly
 from assembly_sim.metrics import PA_THRESHOLD
+from assembly_sim.physics.config import PhysicsConfig
 from envs import action as A
 from envs import reward as R
 from envs.rendering import SceneRenderer
@@ -39,9 +41,13 @@ from envs.scoring import SlotScoring
 from envs.sources import AssemblySource, DatasetSource, ListSource, ProceduralSource
 
 if TYPE_CHECKING:
-    from envs.physics_check import ScenePhysics
+    from assembly_sim.physics.judge import Judge
+    from envs.placement_physics import PlacementPhysics, ScenePhysics
 
 REWARD_MODES = R.REWARD_MODES
+PHYSICS_MODES = ("jointed", "welded")
+"""The env's default physics modes: both static equilibria (LPs, milliseconds); ``"free"``
+settling is simulated on collision hulls (CoACD on a furniture's first episode)."""
 SCENE_CACHE = 32
 
 _CORRECT_RGB = (0.35, 0.7, 0.4)
@@ -67,13 +73,14 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         n_points: int = 128,
         reward_mode: str = "dense",
         physics: bool = True,
+        physics_modes: Sequence[str] = PHYSICS_MODES,
         settle_seconds: float = 0.25,
         render_mode: str | None = None,
         render_size: int = 256,
         distance_cost_weight: float = 1.0,
         correct_reward_weight: float = 1.0,
         penetration_cost_weight: float = 0.5,
-        displacement_cost_weight: float = 1.0,
+        stability_cost_weight: float = 1.0,
     ) -> None:
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
@@ -88,10 +95,13 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         self.n_points = int(n_points)
         self.reward_mode = reward_mode
         self.reward_weights = R.RewardWeights(
-            distance_cost_weight, correct_reward_weight, penetration_cost_weight, displacement_cost_weight
+            distance_cost_weight, correct_reward_weight, penetration_cost_weight, stability_cost_weight
         )
         self.physics = bool(physics)
         self.settle_seconds = float(settle_seconds)
+        if isinstance(physics_modes, str):
+            raise ValueError(f"physics_modes must be a sequence of mode names, got {physics_modes!r}")
+        self.physics_config = PhysicsConfig(modes=tuple(physics_modes), settle_seconds=self.settle_seconds)
         self.render_mode = render_mode
         self.render_size = int(render_size)
         self.source = self._make_source(dataset, category, seeds, assemblies)
@@ -114,10 +124,10 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
 
         self._scenes: OrderedDict[int, Scene] = OrderedDict()
         self._renderer = SceneRenderer()
-        # One PyBullet world and one hull cache per env, shared by its scenes (both connect or
-        # load lazily and pickle without process-bound state).
-        self._world: Any = None
-        self._hull_cache: Any = None
+        # One judge per env, shared by its scenes (created on the first physics step; its hull
+        # cache and PyBullet scene, needed by the free mode only, load or connect lazily and
+        # pickle without process-bound state).
+        self._judge: Judge | None = None
         self.scene: Scene | None = None
         self._episode_ready = False
 
@@ -182,7 +192,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         self._poses = np.tile(P.IDENTITY_POSE, (n, 1))
         self._scoring = SlotScoring(self.scene)
         self._sequence: list[int] = []
-        self._physics_log: list[dict] = []
+        self._physics_steps: list[PlacementPhysics] = []
         self._last_step: dict[str, Any] = {}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
@@ -242,38 +252,30 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
         slot, cd = self._scoring.place(part, pose)
         self._last_step = {"part": part, "slot": slot, "cd": cd}
         if self.physics:
-            self._last_step["physics"] = self._physics_check(part)
+            self._last_step["physics"] = self._judge_placement(part)
+            self._physics_steps.append(self._last_step["physics"])
 
     # ------------------------------------------------------------------------------ physics
     def _scene_physics(self) -> ScenePhysics:
-        """The current scene's physics state, built on first use (with the env's world and hull cache)."""
-        from assembly_sim.physics.collision import HullCache
-        from assembly_sim.physics.scene import PhysicsScene
-        from envs.physics_check import ScenePhysics
+        """The current scene's physics state, built on first use (and the env's judge with it)."""
+        from assembly_sim.physics.judge import Judge
+        from envs.placement_physics import ScenePhysics
 
-        if self._world is None:
-            self._world = PhysicsScene()
-        if self._hull_cache is None:
-            self._hull_cache = HullCache()
+        if self._judge is None:
+            self._judge = Judge(self.physics_config)
         if self.scene.physics is None:
-            self.scene.physics = ScenePhysics.for_assembly(self.scene.assembly, self._hull_cache)
+            asm = self.scene.assembly
+            hulls = self._judge.cache.assembly_hulls(asm) if self._judge.simulates else None
+            self.scene.physics = ScenePhysics(asm, hulls)
         return self.scene.physics
 
-    def _physics_check(self, part: int) -> dict[str, Any]:
-        """Interpenetration and settling of the partial assembly after placing ``part``."""
-        from envs.physics_check import Placement, check_placement
+    def _judge_placement(self, part: int) -> PlacementPhysics:
+        """The judge's verdict on the placed parts after placing ``part``, and their slots' reference."""
+        from envs.placement_physics import judge_placement
 
         phys = self._scene_physics()
-        placement = Placement(
-            part=part,
-            placed=[int(i) for i in np.flatnonzero(self._placed)],
-            poses=self._poses.copy(),
-            slot_of=self._scoring.slot_of.copy(),
-            settle_seconds=self.settle_seconds,
-        )
-        figures, log_entry = check_placement(phys, self._world, placement)
-        self._physics_log.append(log_entry)
-        return figures
+        placed = [int(i) for i in np.flatnonzero(self._placed)]
+        return judge_placement(self._judge, phys, part, placed, self._poses.copy(), self._scoring.slot_of)
 
     def evaluate(self) -> dict[str, Any]:
         """Per-step figures of the last placement (fresh objects every call)."""
@@ -287,7 +289,7 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             "placed_count": int(self._placed.sum()),
         }
         if self.physics:
-            info.update({k: (list(v) if isinstance(v, list) else v) for k, v in last["physics"].items()})
+            info.update(last["physics"].info())
         return info
 
     def _episode_summary(self) -> dict[str, Any]:
@@ -301,16 +303,17 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             "order": [int(k) for k in self._sequence],
         }
         if self.physics:
-            from envs.physics_check import episode_physics
+            from envs.placement_physics import episode_physics
 
-            summary["physics"] = episode_physics(self._physics_log, self._scene_physics())
+            summary["physics"] = episode_physics(self._physics_steps)
         return summary
 
     def reward_terms(self, info: dict[str, Any], terminated: bool) -> dict[str, float]:
-        """The reward's named terms for one step's ``info`` (see :mod:`envs.reward`); the reward
-        is their sum."""
+        """The reward's named terms for the last step, whose ``info`` is given (see
+        :mod:`envs.reward`); the reward is their sum."""
         if self.reward_mode == "dense":
-            return R.dense_terms(info, self.reward_weights, self.physics)
+            physics = self._last_step.get("physics") if self.physics else None
+            return R.dense_terms(info["part_cd"], info["correct"], physics, self.reward_weights)
         return R.sparse_terms(info, terminated)
 
     # -------------------------------------------------------------------------- observation
@@ -371,5 +374,5 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
     def close(self) -> None:
         """Release the PyBullet clients (safe to call twice)."""
         self._renderer.close()
-        if self._world is not None:
-            self._world.close()
+        if self._judge is not None:
+            self._judge.close()

@@ -19,10 +19,11 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
     manual rendered as line drawings. The parts are given as canonical point clouds (centred,
     PCA axes, the shape's scale). At every step the agent sees the current step diagram and the
     difference from the previous one, is told which part the manual adds (the manual's order,
-    one part per step), and places that part with a 6-DoF pose. Placing a part puts it into a
-    physics scene (PyBullet, convex hulls from CoACD): the env measures its interpenetration
-    with the parts already placed (FCL), welds it to the parts it touches, lets the partial
-    assembly settle briefly under gravity and reports whether anything moved.
+    one part per step), and places that part with a 6-DoF pose. After every placement the
+    project's physics judge (`assembly_sim.physics.judge.Judge`, the one `assembly-sim evaluate`
+    uses) judges the placed parts on their own surfaces: interpenetration, contact, and whether
+    they stand by static equilibrium (jointed: joints as strong as their face-contact area, with
+    a service load; welded: every contact rigid), each beside the ground truth of the same slots.
 
     ## Action Space
     `Box(-1, 1, (6,), float32)`, a pose in the world frame (Z up, metres; the assembled shape's
@@ -61,16 +62,20 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
     |------|-------|
     | `distance` | `-distance_cost_weight * min(CD / 0.1, 1)` |
     | `correct` | `correct_reward_weight * 1[CD <= 0.01]` |
-    | `penetration` | `-penetration_cost_weight * min(new interpenetrating pairs, 2)` |
-    | `displacement` | `-displacement_cost_weight * newly displaced parts / placed parts` |
+    | `penetration` | `-penetration_cost_weight * min(new interpenetrating pairs of the part, 2)` |
+    | `stability` | `-stability_cost_weight * 1[the placed parts do not stand, their slots do]` |
 
     `CD` is the squared chamfer distance of the placed part against its matched ground-truth
     slot: equivalent parts (a chair's legs) are interchangeable, so a placement claims the
-    closest slot of its group that no earlier placement has claimed. The physics terms count
-    only what the ground truth does not do itself: a pair that interpenetrates where the matched
-    ground-truth slots do not, and a part that moves while the same slots at their ground-truth
-    poses, settled alone, do not (with `physics=False` both terms are 0). Placing every part
-    exactly earns `n_parts` (default weights).
+    closest slot of its group that no earlier placement has claimed. The physics terms read the
+    judge's verdict on the placed parts (lowered as a whole onto the floor) and count only what
+    the ground truth of the same slots, alone at their ground-truth poses, does not do itself
+    (a manual's order can leave a partial ground truth unstable for a step): a pair of the part
+    just placed that interpenetrates beyond its slots' own overlap (a dowel in its hole is no
+    fault), and placed parts that do not stand (jointed stability; without the jointed mode the
+    first of welded, free that runs) while their slots do. A part left hovering or touching by
+    an edge does not stand. With `physics=False` both terms are 0. Placing every part exactly
+    earns `n_parts` (default weights).
     `reward_mode="sparse"`: one term, `success`: 1 on the last step if every part is within the
     PA threshold, else 0.
 
@@ -80,18 +85,40 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
 
     ## Episode End
     Termination: when every part of the furniture has been placed (`n_parts` steps). There is no
-    truncation. `info` after each step holds `part`, `matched_part`, `part_cd`, `correct`,
-    `placed_count` and, with physics on, `penetration_depth`, `interpenetrating_parts`,
-    `new_interpenetrations`, `displaced_parts`, `new_displaced`, `max_displacement`, and the
-    reward's terms `reward_<name>` (see Rewards); the last step adds `is_success` and `episode`
-    with the episode's `pa`, `sr`, `kt`, `part_cd` (official Hungarian matching) and, with
-    physics on, a `physics` summary.
+    truncation. `info` after each step holds `part`, `matched_part` (its slot), `part_cd`,
+    `correct`, `placed_count`, the reward's terms `reward_<name>` (see Rewards) and, with physics
+    on:
+
+    | key | content |
+    |-----|---------|
+    | `physics_<field>` | each record field of the verdict on the placed parts (see below) |
+    | `penetration_depth` | deepest reach between the part just placed and another |
+    | `interpenetrating_parts` | parts the part just placed interpenetrates |
+    | `new_interpenetrations` | how many of those pairs are new (beyond their slots' own overlap) |
+    | `new_unsupported_parts` | placed parts no contact can hold while their slots are held |
+    | `new_unstable` | the placed parts do not stand while their slots do |
+    | `new_displaced_parts` | `"free"` mode only: parts free settling moves while their slots stay |
+
+    `physics_<field>` are the record fields of `assembly_sim.physics.verdict.Verdict`, as the
+    evaluation's results records hold them: `physics_plausible`, `physics_max_penetration_depth`,
+    `physics_interpenetrating_pairs`, `physics_new_interpenetrating_pairs`, `physics_connected`,
+    `physics_rooted`, `physics_jointed_stable`, `physics_joint_utilisation`,
+    `physics_unsupported_parts`, `physics_welded_stable`, `physics_free_stable`, ... (part
+    indices; `None` for a mode not run; a new field of the verdict appears here by itself).
+
+    The last step adds `is_success` and `episode` with the episode's `pa`, `sr`, `kt`,
+    `part_cd` (official Hungarian matching) and, with physics on, `physics`: the record of the
+    final verdict (the whole assembly), `stable` (it stands, as the `stability` term reads it),
+    `gt` (the ground truth's record beside it), `new_unsupported_parts`, `new_unstable`, and
+    `steps_unstable` /
+    `steps_with_new_interpenetrations` (steps whose placement was newly unstable / newly
+    interpenetrating).
 
     ## Arguments
     ```python
     import gymnasium as gym
     import envs  # registers the ids
-    env = gym.make("assembly_sim/ManualAssembly-v0", category="chair", seeds=(0, 100))
+    env = gym.make("assembly_sim/ManualAssembly-v1", category="chair", seeds=(0, 100))
     ```
     * `dataset`: a dataset folder (takes precedence over `category`); `assemblies`: a list of
       `Assembly` objects (takes precedence over both).
@@ -101,18 +128,32 @@ class ManualAssemblyEnv(SequentialAssemblyEnv):
     * `image_size=64`: side of the diagram images (SB3's CNN extractor needs >= 36).
     * `n_points=128`: points per part in the observation.
     * `reward_mode="dense"` or `"sparse"`.
-    * `physics=True`: interpenetration and settling after every placement (off: geometry only).
-    * `settle_seconds=0.25`: simulated settling time per step (stops early once at rest).
+    * `physics=True`: the physics judge after every placement (off: geometry only).
+    * `physics_modes=("jointed", "welded")`: the judge's stability modes (any of `"jointed"`,
+      `"welded"`, `"free"`; both defaults are static equilibria, milliseconds a step; `"free"`
+      simulates loose parts in PyBullet on CoACD collision hulls, decomposed on a furniture's
+      first episode and cached on disk). The env's judge settings are `env.physics_config`
+      (`assembly_sim.physics.config.PhysicsConfig`, its thresholds the evaluation's defaults).
+    * `settle_seconds=0.25`: simulated time of free settling per step (the `"free"` mode only).
     * `render_mode=None` or `"rgb_array"`; `render_size=256`: the picture is the step diagram
       beside the shaded scene, `(render_size, 2 * render_size, 3)`.
     * `distance_cost_weight=1.0`, `correct_reward_weight=1.0`, `penetration_cost_weight=0.5`,
-      `displacement_cost_weight=1.0`: the dense reward's weights (finite numbers).
+      `stability_cost_weight=1.0`: the dense reward's weights (finite numbers).
 
     ## Version History
     * v0: Initial version.
     * v0, revised: the reward is a weighted sum of named terms with the weights as arguments and
       each term in `info` as `reward_<name>`; the default weights give exactly the earlier reward,
       so the id stays v0.
+    * v1: physics by the project's judge on the placed parts' surfaces (the evaluation's
+      verdict) instead of convex-hull interpenetration and brief welded settling in the env's own
+      PyBullet world: new interpenetrations are measured on the surfaces (concave parts and
+      joints no longer count as overlaps), the `displacement` term and its weight become
+      `stability` / `stability_cost_weight` (static stability against the slots' ground truth),
+      `physics_modes` is new and `settle_seconds` serves the free mode only; `info` carries the
+      verdict as `physics_<field>` (`displaced_parts`, `new_displaced`, `max_displacement`,
+      `exploded`, `settle_steps` are gone) and the episode's `physics` summary is the final
+      verdict. Observations and actions are unchanged. v0 is no longer registered.
     """
 
     def _observation_spaces(self) -> dict[str, spaces.Space]:
@@ -138,38 +179,39 @@ class ManualAssemblyOrderEnv(SequentialAssemblyEnv):
     """Assemble a furniture part by part from its manual, choosing which part each step adds.
 
     ## Description
-    As `assembly_sim/ManualAssembly-v0`, except that the agent is not told which part the
+    As `assembly_sim/ManualAssembly-v1`, except that the agent is not told which part the
     current diagram adds: it picks one of the parts not yet placed, then places it. This is the
     full Manual-PA problem (order and poses) posed sequentially.
 
     ## Action Space
     `Box(-1, 1, (6 + max_parts,), float32)`: entries 0..5 are the pose, decoded as in
-    `ManualAssembly-v0` (translation `0.5 * a` for x, y and `0.5 * (a + 1)` for z; axis-angle
+    `ManualAssembly-v1` (translation `0.5 * a` for x, y and `0.5 * (a + 1)` for z; axis-angle
     rotation `pi * a`); entries `6 + i` are scores, and the part placed is the argmax of the
     scores over the parts not yet placed (padding and placed parts are ignored; ties go to the
     lowest index). Out-of-range entries are clipped; NaN or infinite entries raise `ValueError`.
 
     ## Observation Space
-    As `ManualAssembly-v0` without `target_part`: `diagram`, `diagram_diff`, `part_points`,
+    As `ManualAssembly-v1` without `target_part`: `diagram`, `diagram_diff`, `part_points`,
     `part_mask`, `placed`, `placed_poses`, `step`.
 
     ## Rewards
-    As `ManualAssembly-v0`. The chosen part is scored against the slots of its own equivalence
+    As `ManualAssembly-v1`. The chosen part is scored against the slots of its own equivalence
     group, so placing a leg where the seat belongs is wrong whatever the diagram shows.
 
     ## Starting State
-    As `ManualAssembly-v0`.
+    As `ManualAssembly-v1`.
 
     ## Episode End
-    As `ManualAssembly-v0`; the `episode` summary's `kt` is Kendall's tau between the chosen
+    As `ManualAssembly-v1`; the `episode` summary's `kt` is Kendall's tau between the chosen
     order and the manual's.
 
     ## Arguments
-    As `ManualAssembly-v0`.
+    As `ManualAssembly-v1`.
 
     ## Version History
     * v0: Initial version.
     * v0, revised: as `ManualAssembly-v0` (named reward terms, their weights as arguments).
+    * v1: as `ManualAssembly-v1` (the physics judge on the placed parts).
     """
 
     chooses_part = True

@@ -33,8 +33,8 @@ def step_captions(infos: Sequence[dict[str, Any]], n_parts: int) -> list[str]:
         text += "  ok" if info["correct"] else "  wrong"
         if info.get("interpenetrating_parts"):
             text += f"  overlaps {len(info['interpenetrating_parts'])}"
-        if info.get("displaced_parts"):
-            text += f"  moved {len(info['displaced_parts'])}"
+        if info.get("new_unstable"):
+            text += "  unstable"
         if "episode" in info:
             text += f"  | PA {info['episode']['pa']:.2f}"
         texts.append(text)

@@ -2,12 +2,16 @@
 
 Episodes are deterministic: episode ``k`` is source entry ``k`` (procedural furniture seed
 ``seed + k``, or the dataset's ``k``-th assembly; with predictions, the ``k``-th assembly that has
-one), reset with seed ``seed + k``.
+one), reset with seed ``seed + k``. With physics, each episode's record carries the judge's final
+verdict on the whole placed assembly (every record field of
+:class:`~assembly_sim.physics.verdict.Verdict`, lists as their lengths), whether it stands
+(:func:`envs.placement_physics.stability`) and how many steps left the partial assembly newly
+unstable.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,7 +20,9 @@ import numpy as np
 from tqdm import tqdm
 
 import envs
+from assembly_sim.physics.verdict import RECORD_KEYS
 from envs.agents import make_agent, run_episode
+from envs.base import PHYSICS_MODES
 from envs.recording import episode_gif
 
 if TYPE_CHECKING:
@@ -32,6 +38,7 @@ def rollout(
     seed: int = 0,
     choose_order: bool = False,
     physics: bool = True,
+    physics_modes: Sequence[str] = PHYSICS_MODES,
     reward_mode: str = "dense",
     settle_seconds: float = 0.25,
     gif: str | Path | None = None,
@@ -46,7 +53,8 @@ def rollout(
         predictions: the predictions by assembly id, for ``manual-pa`` (:func:`load_predictions`,
             :func:`predict_with_model`, or raw entries held to the file's rule).
         category, dataset: the furniture source (a dataset folder takes precedence).
-        choose_order: use ``ManualAssemblyOrder-v0`` (the agent picks the parts' order).
+        choose_order: use ``ManualAssemblyOrder-v1`` (the agent picks the parts' order).
+        physics, physics_modes, reward_mode, settle_seconds, max_parts: the env's arguments.
         gif: write the first episode as an animated GIF there.
         predictions_path: the file ``predictions`` came from, named by the :class:`UserError`
             raised when no prediction fits the source or one does not fit its assembly.
@@ -63,6 +71,7 @@ def rollout(
         env_id,
         **source,
         physics=physics,
+        physics_modes=tuple(physics_modes),
         reward_mode=reward_mode,
         settle_seconds=settle_seconds,
         max_parts=max_parts,
@@ -123,18 +132,16 @@ def _record(result: dict[str, Any]) -> dict[str, Any]:
     }
     if "physics" in s:
         ph = s["physics"]
-        rec.update(
-            {
-                "interpenetrating_pairs": len(ph["interpenetrating_pairs"]),
-                "steps_with_displacement": ph["steps_with_displacement"],
-                "welded_stable": ph["welded_stable"],
-            }
-        )
+        rec.update({k: len(ph[k]) if isinstance(ph[k], list) else ph[k] for k in RECORD_KEYS})
+        rec["stable"] = ph["stable"]
+        rec["steps_unstable"] = ph["steps_unstable"]
     return rec
 
 
 def _means(records: list[dict[str, Any]]) -> dict[str, float | None]:
-    keys = [k for k, v in records[0].items() if isinstance(v, bool | int | float) and k != "n_parts"]
+    """Per numeric key, the mean over the episodes that have a value (None: none has)."""
+    keys = [k for k, v in records[0].items() if k not in ("id", "category", "n_parts")
+            and all(r[k] is None or isinstance(r[k], bool | int | float) for r in records)]
     out: dict[str, float | None] = {}
     for k in keys:
         vals = [float(r[k]) for r in records if r.get(k) is not None]
@@ -145,18 +152,18 @@ def _means(records: list[dict[str, Any]]) -> dict[str, float | None]:
 def format_summary(summary: dict[str, Any]) -> str:
     """A human-readable table of a :func:`rollout` summary."""
     rows = summary["episodes"]
-    phys = "welded_stable" in rows[0]
+    phys = "plausible" in rows[0]
     head = f"{'id':<24} {'parts':>5} {'return':>8} {'PA':>5} {'SR':>5} {'KT':>6}"
     if phys:
-        head += f" {'overlaps':>8} {'moved':>5} {'stable':>6}"
+        head += f" {'plausible':>9} {'new pairs':>9} {'stable':>6} {'unstable steps':>14}"
     lines = [f"{summary['env_id']}  agent={summary['agent']}", head]
 
     def fmt(r: dict[str, Any], name: str, parts: str) -> str:
         kt = "-" if r.get("kt") is None else f"{r['kt']:.2f}"
         line = f"{name:<24} {parts:>5} {r['return']:8.3f} {r['pa']:5.2f} {r['sr']:5.2f} {kt:>6}"
         if phys:
-            line += f" {_num(r['interpenetrating_pairs'], 8)} {_num(r['steps_with_displacement'], 5)}"
-            line += f" {_num(float(r['welded_stable']), 6)}"
+            line += f" {_num(float(r['plausible']), 9)} {_num(r['new_interpenetrating_pairs'], 9)}"
+            line += f" {_num(r['stable'], 6)} {_num(r['steps_unstable'], 14)}"
         return line
 
     for r in rows:
@@ -167,8 +174,11 @@ def format_summary(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _num(v: float, width: int) -> str:
-    """Integers as integers (per-episode counts), other numbers with two decimals (means)."""
+def _num(v: float | None, width: int) -> str:
+    """Integers as integers (per-episode counts), other numbers with two decimals (means); a
+    figure not measured (a mode not run) as ``-``."""
+    if v is None:
+        return f"{'-':>{width}}"
     return f"{v:{width}d}" if isinstance(v, int) and not isinstance(v, bool) else f"{float(v):{width}.2f}"
 
 

@@ -1,8 +1,8 @@
 """What an assembly env knows about one furniture, built once and reused by its episodes.
 
 Built in the ManiSkill style: the expensive per-furniture work (manual diagrams, padded point
-clouds, k-d trees; collision hulls on the first physics step) happens once per furniture and is
-cached by the env across episodes.
+clouds, k-d trees; part surfaces, and collision hulls for free settling, on the first physics
+step) happens once per furniture and is cached by the env across episodes.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ class Scene:
     clouds: PartClouds  # canonical clouds with k-d trees and bound subsets
     gt_matrices: np.ndarray  # (N, 4, 4) ground-truth transforms
     group_of: np.ndarray  # (N,) group index per part
-    physics: Any = None  # envs.physics_check.ScenePhysics, built on the first physics step
+    physics: Any = None  # envs.placement_physics.ScenePhysics, built on the first physics step
     extra: dict = field(default_factory=dict)
 
 

@@ -32,10 +32,15 @@ def test_oracle_succeeds_on_every_category_with_physics(env_id, furniture):
         s = result["summary"]
         assert s["assembly_id"] == asm.id
         assert s["pa"] == 1.0 and s["sr"] == 1.0 and s["kt"] == pytest.approx(1.0), (asm.id, s)
-        # The ground truth is physically sensible: nothing new overlaps or moves, so no penalty.
+        # The ground truth is physically sensible: the final verdict is the ground truth's own,
+        # no step overlaps or stands worse than its slots, so no physics penalty.
         ph = s["physics"]
-        assert ph["new_interpenetrations"] == 0 and ph["new_displaced"] == 0, (asm.id, ph)
-        assert ph["welded_stable"] and ph["connected"] and ph["rooted"], (asm.id, ph)
+        assert ph["plausible"] and ph["stable"] and ph["welded_stable"], (asm.id, ph)
+        assert ph["connected"] and ph["rooted"] and ph["new_interpenetrating_pairs"] == [], (asm.id, ph)
+        assert ph["gt"]["plausible"] and ph["steps_unstable"] == ph["steps_with_new_interpenetrations"] == 0
+        for info in result["infos"]:
+            assert info["reward_penetration"] == info["reward_stability"] == 0.0, (asm.id, info)
+            assert info["new_interpenetrations"] == 0 and info["new_unsupported_parts"] == []
         assert result["return"] == pytest.approx(asm.n_parts, abs=1e-6)
         assert result["infos"][-1]["is_success"]
     env.close()
@@ -53,11 +58,12 @@ def test_random_agent_essentially_never_succeeds(env_id, furniture):
 
 def test_random_agent_is_penalised_by_physics(furniture):
     env = gym.make(envs.ORDER_GIVEN_ID, assemblies=furniture[:2], image_size=40)
-    result = run_episode(env, RandomAgent(seed=3), seed=0)
+    result = run_episode(env, RandomAgent(seed=3), seed=0, options={"index": 0})
     ph = result["summary"]["physics"]
-    # Random parts float in mid-air: they fall, and the env says so.
-    assert ph["steps_with_displacement"] > 0 and ph["new_displaced"] > 0
-    assert not ph["welded_stable"]
+    # Random parts hover, touch by a corner or stand on one: they do not stand, and the env says so.
+    assert ph["steps_unstable"] > 0 and not ph["plausible"] and not ph["stable"]
+    assert ph["gt"]["plausible"]
+    assert any(info["reward_stability"] < 0 for info in result["infos"])
 
 
 def test_manual_pa_agent_follows_the_predictions(furniture):
@@ -171,5 +177,23 @@ def test_rollout_command(tmp_path, capsys, furniture):
     assert main(["rollout", "--category", "sofa", "--no-progress"]) == 2
     assert main(["rollout", "--agent", "manual-pa", "--no-progress"]) == 2
     assert main(["rollout", "--agent", "manual-pa", "--predictions", str(tmp_path / "none.json")]) == 2
+    assert main(["rollout", "--physics-modes", "jointed,wobbly", "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "unknown category" in err and "needs --predictions" in err and "not found" in err
+    assert "--physics-modes: unknown physics modes ['wobbly']" in err
+
+
+def test_rollout_records_the_final_verdict():
+    from assembly_sim.physics.verdict import RECORD_KEYS
+    from envs.rollout import format_summary, rollout
+
+    oracle = rollout("oracle", category="table", episodes=1, progress=False)
+    rec = oracle["episodes"][0]
+    assert set(RECORD_KEYS) <= set(rec), set(RECORD_KEYS) - set(rec)
+    assert rec["plausible"] is True and rec["stable"] is True and rec["new_interpenetrating_pairs"] == 0
+    assert rec["steps_unstable"] == 0 and rec["free_stable"] is None  # free mode not run
+    random = rollout("random", category="table", episodes=2, progress=False)
+    assert random["mean"]["steps_unstable"] > 0 and random["mean"]["plausible"] < 1.0
+    assert random["mean"]["free_stable"] is None
+    text = format_summary(random)
+    assert "plausible" in text and "unstable steps" in text and "mean of 2" in text

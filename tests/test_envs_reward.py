@@ -14,7 +14,7 @@ from assembly_sim.predictions_file import Prediction
 from envs.agents import ManualPAAgent, OracleAgent
 from tests.common import box_table
 
-DENSE = ("reward_distance", "reward_correct", "reward_penetration", "reward_displacement")
+DENSE = ("reward_distance", "reward_correct", "reward_penetration", "reward_stability")
 
 
 def _episode(agent, **kw):
@@ -31,7 +31,7 @@ def _episode(agent, **kw):
 
 
 def _faulty_agent():
-    """Ground truth, except that the second leg is put into the first and the top is dropped."""
+    """Ground truth, except that the second part is put into the first and the top hovers."""
     asm = box_table()
     poses = asm.poses.copy()
     first, second, top = asm.order[0], asm.order[1], asm.order[-1]
@@ -48,7 +48,7 @@ def faulty_steps():
 
 def test_dense_terms_add_up_to_the_reward_and_follow_the_documented_formula(faulty_steps):
     assert any(info["reward_penetration"] < 0 for _, info in faulty_steps)
-    assert any(info["reward_displacement"] < 0 for _, info in faulty_steps)
+    assert faulty_steps[-1][1]["reward_stability"] == -1.0  # the hovering top
     for reward, info in faulty_steps:
         terms = [info[k] for k in DENSE]
         assert reward == sum(terms) and not any(k.startswith("reward_") and k not in DENSE for k in info)
@@ -56,7 +56,7 @@ def test_dense_terms_add_up_to_the_reward_and_follow_the_documented_formula(faul
             -min(info["part_cd"] / 0.1, 1.0)
             + float(info["part_cd"] <= 0.01)
             - 0.5 * min(info["new_interpenetrations"], 2)
-            - 1.0 * info["new_displaced"] / info["placed_count"]
+            - 1.0 * float(info["new_unstable"])
         )
         assert reward == formula
 
@@ -66,7 +66,7 @@ def test_weights_are_constructor_arguments(faulty_steps):
         distance_cost_weight=2.0,
         correct_reward_weight=0.0,
         penetration_cost_weight=3.0,
-        displacement_cost_weight=0.25,
+        stability_cost_weight=0.25,
     )
     again = _episode(_faulty_agent(), physics=True, **weights)
     scale = dict(zip(DENSE, (2.0, 0.0, 6.0, 0.25), strict=True))  # against the default weights
@@ -80,7 +80,8 @@ def test_weights_are_constructor_arguments(faulty_steps):
 
 def test_without_physics_the_physics_terms_are_zero_and_sparse_has_one_term():
     steps = _episode(OracleAgent(), physics=False)
-    assert all(info["reward_penetration"] == info["reward_displacement"] == 0.0 for _, info in steps)
+    assert all(info["reward_penetration"] == info["reward_stability"] == 0.0 for _, info in steps)
+    assert not any(k.startswith("physics_") for _, info in steps for k in info)
     assert sum(r for r, _ in steps) == pytest.approx(box_table().n_parts)
     sparse = _episode(OracleAgent(), physics=False, reward_mode="sparse")
     assert [info["reward_success"] for _, info in sparse] == [0.0] * (len(sparse) - 1) + [1.0]
