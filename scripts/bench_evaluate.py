@@ -1,5 +1,5 @@
 """Benchmark of the evaluation: metrics per assembly, whole evaluation per assembly with and
-without physics (and with ``--fast-physics``), and the speed-up of ``--workers 2`` over ``--workers 1``.
+without physics (and with ``--settle-to-end``), and the speed-up of ``--workers 2`` over ``--workers 1``.
 
     python scripts/bench_evaluate.py                      # generates a small procedural dataset
     python scripts/bench_evaluate.py --dataset DIR --sigma 0.01 --settle-seconds 2.0
@@ -118,11 +118,11 @@ def main() -> int:
         print(f"evaluate --physics --workers 1, warm hull cache: {t1 / n:.2f} s/assembly ({t1:.1f} s total)")
         t2 = _timed_run(ds, source, tmp / "w2", phys, 2)
         print(f"evaluate --physics --workers 2, warm hull cache: {t2 / n:.2f} s/assembly ({t2:.1f} s total)")
-        fast_config = PhysicsConfig(settle_seconds=args.settle_seconds, fast=True)
-        fast = EvalOptions(physics=True, physics_config=fast_config)
-        t_fast = _timed_run(ds, source, tmp / "fast", fast, 1)
-        print(f"evaluate --fast-physics --workers 1, warm hull cache: {t_fast / n:.2f} s/assembly "
-              f"({t_fast:.1f} s total)")
+        full_config = PhysicsConfig(settle_seconds=args.settle_seconds, settle_to_end=True)
+        full = EvalOptions(physics=True, physics_config=full_config)
+        t_full = _timed_run(ds, source, tmp / "full", full, 1)
+        print(f"evaluate --settle-to-end --workers 1, warm hull cache: {t_full / n:.2f} s/assembly "
+              f"({t_full:.1f} s total)")
         s1, s2 = _pool_startup(1), _pool_startup(2)
         print(f"process pool start-up (spawn, imports included): {s1:.2f} s with 1 worker, {s2:.2f} s with 2")
         print(

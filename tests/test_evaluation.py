@@ -267,13 +267,13 @@ def test_cli_bad_options(dataset_root, tmp_path, capsys):
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-def test_cli_fast_physics_is_recorded_in_run_json(dataset_root, tmp_path, monkeypatch, capsys):
+def test_cli_settle_to_end_is_recorded_in_run_json(dataset_root, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(assess, "_HULL_CACHE", None)
     out = tmp_path / "o"
     args = ["evaluate", str(dataset_root), "--predictions", "gt", "--out", str(out), "--no-progress"]
-    assert main([*args, "--fast-physics"]) == 0
-    assert json.loads((out / "run.json").read_text())["options"]["physics_config"]["fast"] is True
+    assert main([*args, "--settle-to-end"]) == 0
+    assert json.loads((out / "run.json").read_text())["options"]["physics_config"]["settle_to_end"] is True
     assert main(args) == 2  # another run into the same folder: refused
     assert "--overwrite" in capsys.readouterr().err
 
@@ -595,7 +595,7 @@ def test_real_physics_judge_on_a_stack(ds, tmp_path, monkeypatch):
     assert len(details["prediction"]["final_poses_free"]) == 2
 
 
-def test_fast_physics_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, monkeypatch):
+def test_stopping_free_settling_early_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, monkeypatch):
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(assess, "_HULL_CACHE", None)
     asm = ds.get("stack2")
@@ -603,15 +603,15 @@ def test_fast_physics_keeps_the_verdicts_and_marks_lower_bounds(ds, tmp_path, mo
     overhang[1, 0] += 0.75 * np.ptp(asm.parts[1].vertices[:, 0])  # the top cube's centre off the edge
     runs = {}
     for fast in (False, True):
-        rec, details = assess.evaluate_assembly(
-            asm, Prediction(overhang, None), assess.EvalOptions(physics_config=PhysicsConfig(fast=fast))
-        )
+        config = PhysicsConfig(settle_to_end=not fast)
+        options = assess.EvalOptions(physics_config=config)
+        rec, details = assess.evaluate_assembly(asm, Prediction(overhang, None), options)
         runs[fast] = (rec["physics"]["prediction"], details["prediction"])
     (full, full_extra), (fast, fast_extra) = runs[False], runs[True]
     for key in ("interpenetrating_pairs", "connected", "rooted", "welded_stable", "free_stable"):
         assert fast[key] == full[key], key
-    assert not full["free_stable"] and not full_extra["free_truncated"]
-    assert fast_extra["free_truncated"] and fast_extra["settle_steps_free"] < full_extra["settle_steps_free"]
+    assert not full["free_stable"] and not full["free_truncated"]
+    assert fast["free_truncated"] and fast_extra["settle_steps_free"] < full_extra["settle_steps_free"]
     assert 0.02 < fast["max_displacement"] <= full["max_displacement"]
 
 

@@ -42,8 +42,10 @@ class PhysicsConfig:
         cone_friction: PyBullet's exact friction cone instead of its pyramid approximation.
         displacement_threshold: a settled part moved farther than this is displaced.
         rotation_threshold_deg: ... or turned by more than this.
-        fast: settling runs stop at their first displaced part (same verdicts, displacement
-            figures become lower bounds).
+        settle_to_end: free settling runs its whole time even once a part is displaced
+            (complete displacement figures). By default it stops at the first displaced part:
+            the verdict is known then, the displacement figures of an unstable run are lower
+            bounds (the record says so: ``free_truncated``), and the judge is 5-10x faster.
     """
 
     depth_threshold: float = 0.005
@@ -61,7 +63,7 @@ class PhysicsConfig:
     cone_friction: bool = False
     displacement_threshold: float = 0.02
     rotation_threshold_deg: float = 5.0
-    fast: bool = False
+    settle_to_end: bool = False
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.modes if m not in MODES]

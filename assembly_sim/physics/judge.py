@@ -246,8 +246,8 @@ class Judge:
         # The hulls reach lower than the surface (CoACD grows a part a little): lower them onto
         # the floor too, or the simulation starts by pushing the assembly up.
         start = lower_to_ground(part_shapes(hulls), poses, idx)
-        kw = dict(seconds=cfg.settle_seconds, indices=idx, scene=self.scene, stop_when_displaced=cfg.fast,
-                  displacement_threshold=cfg.displacement_threshold,
+        kw = dict(seconds=cfg.settle_seconds, indices=idx, scene=self.scene,
+                  stop_when_displaced=not cfg.settle_to_end, displacement_threshold=cfg.displacement_threshold,
                   rotation_threshold_deg=cfg.rotation_threshold_deg)
         if "free" in cfg.modes:
             free = settle(hulls, start, "free", **kw)
@@ -259,7 +259,7 @@ class Judge:
             v.displaced_parts = free.displaced_parts
             v.final_poses_free = free.final_poses.tolist()
             v.settle_steps_free = free.steps
-            v.free_truncated = bool(cfg.fast and not free.stable)
+            v.free_truncated = bool(not cfg.settle_to_end and not free.stable)
 
 
 def _pairs(pairs: list) -> set[tuple[int, int]]:

@@ -84,6 +84,9 @@ class Verdict:
         "free settling: largest turn of a part (degrees)", title="max rotation")
     displaced_parts: list = _record(
         "free settling: parts displaced", [], title="displaced", lists="parts", rate="displaced")
+    free_truncated: bool = _record(
+        "free settling stopped at its first displaced part (the verdict was known): the displacement "
+        "figures are lower bounds", False, title="free truncated")
 
     overlaps: list = _detail("[[i, j, depth, overlap fraction], ...] pairs reaching into each other", [])
     contact_edges: list = _detail("[[i, j], ...] parts whose surfaces are within the contact distance", [])
@@ -96,7 +99,6 @@ class Verdict:
     welded_components: list = _detail("part groups that every contact welds into one body each", [])
     exploded: bool = _detail("free settling blew up (NaN, ejection)", False)
     settle_steps_free: int = _detail("time steps of free settling", 0)
-    free_truncated: bool = _detail("fast mode stopped free settling at the first displaced part", False)
 
     def record(self) -> dict[str, Any]:
         """The record P: the record fields as plain JSON types."""
