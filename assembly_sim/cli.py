@@ -159,9 +159,9 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
     p.add_argument("--settle-seconds", type=float, default=2.0,
                    help="longest free-settling simulation (default 2.0)")
-    p.add_argument("--settle-to-end", action="store_true",
-                   help="let free settling run its whole time after a part is displaced (complete "
-                        "displacement figures, 5-10x slower; by default it stops once the verdict is known)")
+    p.add_argument("--fast-physics", action="store_true",
+                   help="stop free settling at its first displaced part: the same verdicts, "
+                        "displacement figures become lower bounds")
     p.add_argument("--physics-modes", default="jointed,welded,free", metavar="MODES",
                    help="stability modes, comma-separated (default jointed,welded,free; jointed decides "
                         "'plausible'; free is the only simulated one and the only one needing hulls)")
@@ -186,8 +186,7 @@ def _physics_config(args: argparse.Namespace):
 
     modes = tuple(m.strip() for m in args.physics_modes.split(",") if m.strip())
     try:
-        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds,
-                             settle_to_end=args.settle_to_end)
+        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds, fast=args.fast_physics)
     except ValueError as err:
         raise UserError(f"--physics-modes: {err}") from None
 
@@ -365,7 +364,7 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, help="also write the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace existing --gif / --json files")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(func=_cmd_rollout, settle_to_end=False)
+    p.set_defaults(func=_cmd_rollout, fast_physics=False)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
