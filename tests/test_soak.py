@@ -134,6 +134,7 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     from assembly_sim.datasets.generation import generate_dataset
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation import assess, pipeline
+    from assembly_sim.evaluation.fingerprint import assembly_digest
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.physics import collision, shape
 
@@ -168,7 +169,8 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     again = {}
     for asm_id in ds.ids[:3]:
         asm = ds.get(asm_id)
-        again[asm_id], _ = assess.evaluate_assembly(asm, source.predict(asm), options, judge)
+        rec, _ = assess.evaluate_assembly(asm, source.predict(asm), options, judge)
+        again[asm_id] = {**rec, "assembly_sha256": assembly_digest(asm)}  # the run adds the digest
     identical = all(again[k] == records[k] for k in again)
     gt_source = open_source("gt")
     gt_first, _ = assess.evaluate_assembly(ds.get(ds.ids[0]), gt_source.predict(ds.get(ds.ids[0])),
