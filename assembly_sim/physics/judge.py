@@ -247,7 +247,8 @@ class Judge:
         # the floor too, or the simulation starts by pushing the assembly up.
         start = lower_to_ground(part_shapes(hulls), poses, idx)
         kw = dict(seconds=cfg.settle_seconds, indices=idx, scene=self.scene,
-                  stop_when_displaced=not cfg.settle_to_end, displacement_threshold=cfg.displacement_threshold,
+                  stop_when_displaced=not cfg.settle_to_end,
+                  displacement_threshold=cfg.displacement_threshold,
                   rotation_threshold_deg=cfg.rotation_threshold_deg)
         if "free" in cfg.modes:
             free = settle(hulls, start, "free", **kw)
