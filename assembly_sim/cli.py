@@ -159,9 +159,9 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="run on a Ray cluster at ADDRESS ('local' starts a local instance)")
     p.add_argument("--settle-seconds", type=float, default=2.0,
                    help="longest free-settling simulation (default 2.0)")
-    p.add_argument("--fast-physics", action="store_true",
-                   help="stop free settling at its first displaced part: the same verdicts, "
-                        "displacement figures become lower bounds")
+    p.add_argument("--settle-to-end", action="store_true",
+                   help="let free settling run its whole time after a part is displaced (complete "
+                        "displacement figures, 5-10x slower; by default it stops once the verdict is known)")
     p.add_argument("--physics-modes", default="jointed,welded,free", metavar="MODES",
                    help="stability modes, comma-separated (default jointed,welded,free; jointed decides "
                         "'plausible'; free is the only simulated one and the only one needing hulls)")
@@ -186,7 +186,8 @@ def _physics_config(args: argparse.Namespace):
 
     modes = tuple(m.strip() for m in args.physics_modes.split(",") if m.strip())
     try:
-        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds, fast=args.fast_physics)
+        return PhysicsConfig(modes=modes, settle_seconds=args.settle_seconds,
+                             settle_to_end=args.settle_to_end)
     except ValueError as err:
         raise UserError(f"--physics-modes: {err}") from None
 
@@ -355,8 +356,7 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
                    help="ManualAssemblyOrder-v1: the agent also picks which part each step places")
     p.add_argument("--physics", action=argparse.BooleanOptionalAction, default=True,
                    help="the physics judge on the placed parts after each placement (default: on)")
-    p.add_argument("--physics-modes", default="jointed,welded", metavar="MODES", help="the judge's stability "
-                   "modes, comma-separated (default jointed,welded: static; free simulates, on hulls)")
+    p.add_argument("--physics-modes", default="jointed,welded", help="judge modes (default jointed,welded)")
     p.add_argument("--reward", choices=["dense", "sparse"], default="dense",
                    help="reward mode (default dense)")
     p.add_argument("--settle-seconds", type=float, default=0.25, help="free settling per step (default 0.25)")
@@ -364,7 +364,7 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, help="also write the summary as JSON")
     p.add_argument("--overwrite", action="store_true", help="replace existing --gif / --json files")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(func=_cmd_rollout, fast_physics=False)
+    p.set_defaults(func=_cmd_rollout, settle_to_end=False)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
