@@ -98,10 +98,10 @@ class SequentialAssemblyEnv(gym.Env[dict, np.ndarray]):
             distance_cost_weight, correct_reward_weight, penetration_cost_weight, stability_cost_weight
         )
         self.physics = bool(physics)
-        self.settle_seconds = float(settle_seconds)
         if isinstance(physics_modes, str):
             raise ValueError(f"physics_modes must be a sequence of mode names, got {physics_modes!r}")
-        self.physics_config = PhysicsConfig(modes=tuple(physics_modes), settle_seconds=self.settle_seconds)
+        #: the judge's settings (the evaluation's defaults but for the modes and settling time)
+        self.physics_config = PhysicsConfig(modes=tuple(physics_modes), settle_seconds=float(settle_seconds))
         self.render_mode = render_mode
         self.render_size = int(render_size)
         self.source = self._make_source(dataset, category, seeds, assemblies)

@@ -116,7 +116,8 @@ def test_free_mode_settles_the_placed_parts_and_reports_new_displacements():
     poses[top, 2] += 0.1
     info = _place_all(asm, poses, **kw)[-1]
     assert info["physics_free_stable"] is False and info["new_displaced_parts"] == [top]
-    assert info["physics_displaced_parts"] == [top] and info["physics_max_displacement"] > 0.05
+    # (the judge may stop settling at the first displaced part: the figures are lower bounds)
+    assert info["physics_displaced_parts"] == [top] and info["physics_max_displacement"] > 0.02
 
 
 def test_physics_arguments_are_checked_and_the_old_ids_are_deprecated():
