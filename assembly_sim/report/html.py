@@ -330,8 +330,10 @@ def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[s
     if before is None:
         picture = '<p class="note">no predicted poses available for a picture</p>'
     else:
+        stopped = bool((p or {}).get("free_truncated"))
         png = plots.assembly_picture(
-            asm, np.asarray(before, dtype=np.float64), None if after is None else np.asarray(after), bad
+            asm, np.asarray(before, dtype=np.float64), None if after is None else np.asarray(after), bad,
+            after_title="free settling, first displacement" if stopped else "after free settling",
         )
         picture = _img(png, f"assembly {rec['id']}")
     title = f"{rec['id']} — {rec['category']}, {rec['n_parts']} parts"

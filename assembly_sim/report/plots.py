@@ -228,6 +228,7 @@ def assembly_picture(
     offending: Sequence[int],
     size: int = 300,
     renderer: str = "auto",
+    after_title: str = "after free settling",
 ) -> bytes:
     """PNG of three panels: ground truth, prediction ``before`` settling, and ``after`` settling.
 
@@ -239,13 +240,14 @@ def assembly_picture(
         size: panel side in pixels.
         renderer: ``"manual"`` (line drawing), ``"mpl"`` (shaded matplotlib) or ``"auto"`` (the
             line drawing, falling back to matplotlib if it fails).
+        after_title: caption of the settled panel.
     """
     panels_spec: list[tuple[str, np.ndarray | None, Sequence[int]]] = [
         ("ground truth", assembly.poses, []),
         ("prediction" if after is None else "prediction, before settling", before, offending),
     ]
     if after is not None:
-        panels_spec.append(("after free settling", after, offending))
+        panels_spec.append((after_title, after, offending))
     # Ground truth and prediction share one camera, and the settled scene too while it stays
     # roughly in that frame; parts that fell far (or an exploded simulation) get their own.
     ref = [p for _, p, _ in panels_spec[:2] if _finite(p)]
