@@ -26,6 +26,8 @@ def furniture():
 
 @pytest.mark.parametrize("env_id", envs.ENV_IDS)
 def test_oracle_succeeds_on_every_category_with_physics(env_id, furniture):
+    # Both ids share the physics: the order env sees one furniture per category (test time).
+    furniture = furniture if env_id == envs.ORDER_GIVEN_ID else furniture[::3]
     env = gym.make(env_id, assemblies=furniture, image_size=40)
     for k, asm in enumerate(furniture):
         result = run_episode(env, OracleAgent(), seed=k, options={"index": k})
