@@ -92,20 +92,22 @@ def _rate(phys: dict, key: str) -> str:
     return f"{phys['prediction'][key]:.2f} / {phys['ground_truth'][key]:.2f}"
 
 
+PHYSICS_COLUMNS = ("plausible", "new_interpenetrating", "jointed_stable", "welded_stable", "free_stable")
+
+
 def markdown_table(rows: list[tuple[str, dict]]) -> str:
     """One Markdown row per (method, category) from ``evaluate`` summaries."""
     lines = [
-        "| method | category | n | SCD x1e3 | PA | SR | KT | interpenetrating (pred / GT) "
-        "| welded stable (pred / GT) | free stable (pred / GT) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| method | category | n | SCD x1e3 | PA | SR | KT | plausible (pred / GT) | new interpenetration "
+        "(pred / GT) | jointed stable (pred / GT) | welded stable (pred / GT) | free stable (pred / GT) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, summary in rows:
         for cat, g in {**summary["per_category"], "all": summary["overall"]}.items():
             geo, phys = g["geometry"], g.get("physics")
             kt = "-" if geo["kt"] is None else f"{geo['kt']:.3f}"
             cells = [label, cat, str(g["n"]), f"{geo['scd']:.2f}", f"{geo['pa']:.3f}", f"{geo['sr']:.3f}", kt]
-            keys = ("interpenetrating", "welded_stable", "free_stable")
-            cells += [_rate(phys, k) if phys else "" for k in keys]
+            cells += [_rate(phys, k) if phys else "" for k in PHYSICS_COLUMNS]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -118,6 +120,10 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="training runs (and evaluation workers) at once")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads of each training run")
     ap.add_argument("--no-physics", action="store_true", help="geometric metrics only")
+    ap.add_argument("--models", default=",".join(MODELS),
+                    help=f"models to train and evaluate, comma-separated (default {','.join(MODELS)})")
+    ap.add_argument("--use", action="append", default=[], metavar="MODEL=CHECKPOINT",
+                    help="evaluate MODEL from this checkpoint instead of training it (e.g. the shipped one)")
     ap.add_argument(
         "--set",
         dest="overrides",
@@ -127,21 +133,29 @@ def main() -> None:
     )
     args = ap.parse_args()
     work = Path(args.work)
-    data = {name: work / name for name in ("train", "train_chair", "test")}
+    models = [m for m in args.models.split(",") if m]
+    unknown = sorted(set(models) - set(MODELS))
+    if unknown:
+        sys.exit(f"--models: unknown {unknown}; choose from {list(MODELS)}")
+    given = dict(u.split("=", 1) for u in args.use)
+    needed = {"test"} | {MODELS[m][1] for m in models if m not in given}
+    data = {name: work / name for name in ("train", "train_chair", "test") if name in needed}
     timings: dict[str, float] = {}
+    makes = {
+        "train": ("--category", "all", "--count", args.train_count, "--seed", 0),
+        "train_chair": ("--category", "chair", "--count", args.train_count, "--seed", 0),
+        "test": ("--category", "all", "--count", args.test_count, "--seed", TEST_SEED),
+    }
     timings["data"] = sum([
-        cli("generate", "--category", "all", "--count", args.train_count, "--seed", 0, "--out", data["train"],
-            "--no-progress"),
-        cli("generate", "--category", "chair", "--count", args.train_count, "--seed", 0,
-            "--out", data["train_chair"], "--no-progress"),
-        cli("generate", "--category", "all", "--count", args.test_count, "--seed", TEST_SEED,
-            "--out", data["test"], "--no-progress"),
+        *(cli("generate", *makes[name], "--out", folder, "--no-progress") for name, folder in data.items()),
         *(cli("render", folder, "--no-progress") for folder in data.values()),
     ])
 
     sets = [x for o in args.overrides for x in ("--set", o)]
     jobs = {}
     for name, (config, train_set, own) in MODELS.items():
+        if name not in models or name in given:
+            continue
         run = work / "runs" / name
         extra = ["--resume"] if (run / "config.json").exists() else []
         own_sets = [x for o in own for x in ("--set", o)]
@@ -151,9 +165,11 @@ def main() -> None:
 
     rows = []
     for label, model, order in VARIANTS:
+        if model not in models:
+            continue
         tag = f"{model}_{order}"
         pred = work / "predictions" / f"{tag}.json"
-        checkpoint = work / "runs" / model / "model.safetensors"
+        checkpoint = given.get(model, work / "runs" / model / "model.safetensors")
         timings[f"predict {tag}"] = cli("predict", data["test"], "--checkpoint", checkpoint, "--out", pred,
                                         "--order", order, "--threads", args.threads, "--overwrite",
                                         "--no-progress")
