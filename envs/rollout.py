@@ -20,7 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 import envs
-from assembly_sim.physics.verdict import RECORD_KEYS
+from assembly_sim.physics.verdict import RECORD_FIELDS, RECORD_KEYS
 from envs.agents import make_agent, run_episode
 from envs.base import PHYSICS_MODES
 from envs.recording import episode_gif
@@ -150,20 +150,25 @@ def _means(records: list[dict[str, Any]]) -> dict[str, float | None]:
 
 
 def format_summary(summary: dict[str, Any]) -> str:
-    """A human-readable table of a :func:`rollout` summary."""
+    """A human-readable table of a :func:`rollout` summary: with physics, the verdict's
+    per-assembly columns (``column`` in :data:`~assembly_sim.physics.verdict.RECORD_FIELDS`) that
+    some episode measured, and the steps left unstable."""
     rows = summary["episodes"]
-    phys = "plausible" in rows[0]
+    cols: dict[str, str] = {}
+    if "plausible" in rows[0]:
+        cols = {k: m["title"] for k, m in RECORD_FIELDS.items()
+                if m["column"] and any(r[k] is not None for r in rows)}
+        cols["steps_unstable"] = "unstable steps"
     head = f"{'id':<24} {'parts':>5} {'return':>8} {'PA':>5} {'SR':>5} {'KT':>6}"
-    if phys:
-        head += f" {'plausible':>9} {'new pairs':>9} {'stable':>6} {'unstable steps':>14}"
+    head += "".join(f" {title:>{max(len(title), 5)}}" for title in cols.values())
     lines = [f"{summary['env_id']}  agent={summary['agent']}", head]
 
     def fmt(r: dict[str, Any], name: str, parts: str) -> str:
         kt = "-" if r.get("kt") is None else f"{r['kt']:.2f}"
         line = f"{name:<24} {parts:>5} {r['return']:8.3f} {r['pa']:5.2f} {r['sr']:5.2f} {kt:>6}"
-        if phys:
-            line += f" {_num(float(r['plausible']), 9)} {_num(r['new_interpenetrating_pairs'], 9)}"
-            line += f" {_num(r['stable'], 6)} {_num(r['steps_unstable'], 14)}"
+        for k, title in cols.items():
+            v = r.get(k)
+            line += " " + _num(float(v) if isinstance(v, bool) else v, max(len(title), 5))
         return line
 
     for r in rows:
@@ -175,11 +180,11 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def _num(v: float | None, width: int) -> str:
-    """Integers as integers (per-episode counts), other numbers with two decimals (means); a
-    figure not measured (a mode not run) as ``-``."""
+    """Integers as integers (per-episode counts), other numbers with three decimals (means,
+    depths); a figure not measured (a mode not run) as ``-``."""
     if v is None:
         return f"{'-':>{width}}"
-    return f"{v:{width}d}" if isinstance(v, int) and not isinstance(v, bool) else f"{float(v):{width}.2f}"
+    return f"{v:{width}d}" if isinstance(v, int) and not isinstance(v, bool) else f"{float(v):{width}.3f}"
 
 
 def check_source(category: str, dataset: str | None) -> None:

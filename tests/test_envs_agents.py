@@ -199,3 +199,5 @@ def test_rollout_records_the_final_verdict():
     assert random["mean"]["free_stable"] is None
     text = format_summary(random)
     assert "plausible" in text and "unstable steps" in text and "mean of 2" in text
+    # The verdict's per-assembly columns, those of modes not run left out.
+    assert "jointed stable" in text and "welded stable" in text and "free stable" not in text
