@@ -118,7 +118,7 @@ def simple_hulls(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[Hull], s
 
     surface = part_surface(vertices, faces)
     if concavity(surface.vertices, surface.faces, surface.points) <= NEAR_CONVEX:
-        return [convex_hull_of(surface.vertices)], "convex"
+        return [convex_hull_of(vertices)], "convex"  # the input's own vertices: the same hull as ever
     pieces = repair_mesh(vertices, faces).split(only_watertight=False)
     if not 1 < len(pieces) <= MAX_PIECE_HULLS:
         return None

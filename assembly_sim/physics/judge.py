@@ -154,7 +154,7 @@ class Judge:
         if self.simulates:
             if hulls is None:
                 raise ValueError("the free mode needs the parts' collision hulls")
-            self._settle(v, hulls, lowered, idx)
+            self._settle(v, hulls, poses, idx)
         v.plausible = bool(
             not v.new_interpenetrating_pairs and v.connected and v.rooted and v.jointed_stable is not False
             and "jointed" in cfg.modes
@@ -243,8 +243,8 @@ class Judge:
         from assembly_sim.physics.stability import lower_to_ground, settle
 
         cfg = self.config
-        # The hulls reach lower than the surface (CoACD grows a part a little): lower them onto
-        # the floor too, or the simulation starts by pushing the assembly up.
+        # The simulation's assembly stands on its hulls' lowest point (CoACD grows a part a little,
+        # so lowered by the surface it would start pushed up by the floor).
         start = lower_to_ground(part_shapes(hulls), poses, idx)
         kw = dict(seconds=cfg.settle_seconds, indices=idx, scene=self.scene,
                   stop_when_displaced=not cfg.settle_to_end,
