@@ -20,9 +20,10 @@ and fails the scene bound.
 
 The evaluation caches hulls and part shapes by geometry, by design: up to 4096 meshes
 (:class:`~assembly_sim.physics.collision.HullCache`) and 4096 part shapes with their FCL geometry
-(:mod:`assembly_sim.physics.shape`), about 70 KiB per distinct procedural assembly until they are
-full (around 500 assemblies). The test shrinks both to 64 entries so they are full within the
-first quarter and what is left to grow is a leak.
+(:mod:`assembly_sim.physics.shape`), and 4096 repaired part surfaces
+(:mod:`assembly_sim.physics.surface`), tens of KiB per distinct procedural assembly until they are
+full (a few hundred assemblies). The test shrinks all three to 64 entries so they are full within
+the first quarter and what is left to grow is a leak.
 
 One leak is known and is PyBullet's (3.2.7): ``createCollisionShapeArray`` never frees the UTF-8
 copy of each of its ``fileNames`` (33 bytes plus the path's length per part of every compound,
@@ -136,12 +137,14 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     from assembly_sim.evaluation import assess, pipeline
     from assembly_sim.evaluation.fingerprint import assembly_digest
     from assembly_sim.evaluation.predictions import open_source
-    from assembly_sim.physics import collision, shape
+    from assembly_sim.physics import collision, shape, surface
 
     n = _size("ASSEMBLY_SIM_SOAK_ASSEMBLIES", 300)
     monkeypatch.setattr(collision, "_MEMORY_SIZE", 64)  # full early (see the module docstring)
     monkeypatch.setattr(shape, "_MEMO_SIZE", 64)
     monkeypatch.setattr(shape, "_MEMO", OrderedDict())
+    monkeypatch.setattr(surface, "_MEMO_SIZE", 64)
+    monkeypatch.setattr(surface, "_MEMO", OrderedDict())
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "hulls"))
     monkeypatch.setattr(assess, "_HULL_CACHE", None)  # this test's cache, one scene for the run
     monkeypatch.setattr(assess, "_SCENE", None)
