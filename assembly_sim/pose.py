@@ -195,7 +195,13 @@ def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
 
 
-def validate_poses(poses: np.ndarray, n_parts: int | None = None, unit_tol: float = 1e-3) -> str | None:
+UNIT_TOLERANCE = 1e-3
+"""How far from 1 a quaternion's norm may be, everywhere poses are read (then it is renormalised)."""
+
+
+def validate_poses(
+    poses: np.ndarray, n_parts: int | None = None, unit_tol: float = UNIT_TOLERANCE
+) -> str | None:
     """Return a description of what is wrong with ``poses`` (``(N, 7)``), or None if they are valid.
 
     Checks the shape, finiteness and that each quaternion has unit norm within ``unit_tol``.

@@ -37,8 +37,8 @@ import numpy as np
 
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
+from assembly_sim.pose import UNIT_TOLERANCE
 
-UNIT_TOLERANCE = 1e-3
 SILENT_TOLERANCE = 1e-6
 MAX_TRANSLATION = 1e6
 

@@ -128,7 +128,7 @@ class Judge:
 
         Args:
             surfaces: per part its :class:`PartSurface` (canonical frame).
-            poses: ``(N, 7)`` world poses (wxyz); unit quaternions within 1e-2.
+            poses: ``(N, 7)`` world poses (wxyz); unit quaternions within ``pose.UNIT_TOLERANCE``.
             hulls: per part its collision hulls (needed by the settling modes).
             reference: verdict on the ground truth (same part indices).
             indices: the parts present (an env's placed parts); others are ignored.
@@ -137,7 +137,7 @@ class Judge:
         cfg = self.config
         n = len(surfaces)
         poses = np.asarray(poses, dtype=np.float64)
-        problem = P.validate_poses(poses, n, unit_tol=1e-2)
+        problem = P.validate_poses(poses, n)
         if problem:
             raise ValueError(problem)
         poses = np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
