@@ -16,7 +16,7 @@ import numpy as np
 
 from assembly_sim.assembly import Assembly
 from assembly_sim.evaluation.predictions import Prediction
-from assembly_sim.evaluation.results import jsonable
+from assembly_sim.jsonable import jsonable
 from assembly_sim.metrics.assembly_metrics import PA_THRESHOLD, assembly_metrics
 from assembly_sim.physics.config import PhysicsConfig
 from assembly_sim.physics.verdict import Verdict

@@ -26,7 +26,7 @@ import numpy as np
 
 from assembly_sim.assembly import Assembly
 from assembly_sim.evaluation.predictions import PredictionSource
-from assembly_sim.evaluation.results import jsonable
+from assembly_sim.jsonable import jsonable
 
 # 2: records carry assembly_sha256.
 RUN_VERSION = 2

@@ -25,18 +25,16 @@ report imports nothing else of the evaluation); neither imports the physics.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.summary import record_row, summary_rows
+from assembly_sim.jsonable import jsonable
 from assembly_sim.physics.verdict import RECORD_FIELDS
 
 RESULTS = "results.jsonl"
@@ -57,27 +55,6 @@ OUTPUTS = (
 
 RESULT_KEYS = ("id", "category", "n_parts", "geometry")
 GEOMETRY_KEYS = ("scd", "pa", "sr", "kt", "part_cd")
-
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON types; non-finite floats become None (JSON has no NaN)."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        obj = dataclasses.asdict(obj)
-    elif hasattr(obj, "to_dict") and callable(obj.to_dict):
-        obj = obj.to_dict()
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 def read_run(out: str | Path) -> dict[str, Any] | None:

@@ -14,10 +14,11 @@ Kept free of PyBullet and FCL imports so readers of result files can use it.
 
 from __future__ import annotations
 
-import math
 import typing
 from dataclasses import Field, dataclass, field, fields
 from typing import Any
+
+from assembly_sim.jsonable import jsonable
 
 
 def _record(doc: str, default: Any = None, *, title: str, table: bool = False, column: bool = False,
@@ -102,11 +103,11 @@ class Verdict:
 
     def record(self) -> dict[str, Any]:
         """The record P: the record fields as plain JSON types."""
-        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self) if f.metadata["record"]}
+        return {f.name: jsonable(getattr(self, f.name)) for f in fields(self) if f.metadata["record"]}
 
     def details(self) -> dict[str, Any]:
         """The detail fields as plain JSON types."""
-        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self) if not f.metadata["record"]}
+        return {f.name: jsonable(getattr(self, f.name)) for f in fields(self) if not f.metadata["record"]}
 
     def overlap_of(self, i: int, j: int) -> tuple[float, float]:
         """``(depth, overlap fraction)`` of the pair ``(i, j)`` (zeros when they do not overlap)."""
@@ -135,19 +136,3 @@ SUMMARY_KINDS = {k: m["summary"] for k, m in RECORD_FIELDS.items()}
 """How summaries aggregate each record key: ``"rate"``, ``"mean"`` or ``"count"``."""
 KEY_DOCS = {f.name: f.metadata["doc"] for f in fields(Verdict)}
 """One line per field saying what it measures (the report's column help)."""
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, bool) or value is None or isinstance(value, str | int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _jsonable(value.tolist())
-    if hasattr(value, "item"):
-        return _jsonable(value.item())
-    raise TypeError(f"cannot store {type(value).__name__} in a physics record")
