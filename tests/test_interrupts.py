@@ -180,7 +180,7 @@ def test_evaluate_stops_within_seconds_keeps_its_records_and_resumes(slow_data, 
 
 @pytest.fixture(scope="module")
 def many_data(tmp_path_factory) -> Path:
-    """42 procedural assemblies: rendering them all takes seconds."""
+    """14 procedural assemblies per category: rendering them all takes seconds."""
     from assembly_sim.datasets.generation import generate_dataset
     from assembly_sim.datasets.procedural import CATEGORIES
 
@@ -200,15 +200,19 @@ def test_render_stops_within_seconds_keeps_finished_manuals_and_resumes(many_dat
     assert proc.returncode == 128 + signum, err
     assert took < STOP_WITHIN, f"took {took:.1f} s to stop"
     assert err.strip().splitlines()[-1].endswith("interrupted; finished work is kept, rerun to resume"), err
+    total = len(list(data.glob("*/assembly.json")))
     done = len(list(data.glob("*/manual/manual.json")))
-    assert 1 <= done < 42
+    assert 1 <= done < total
     again = subprocess.run([sys.executable, "-m", "assembly_sim.cli", *map(str, argv)], capture_output=True,
                            text=True, env=env, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert f"{42 - done} rendered, {done} already present" in again.stdout
+    assert f"{total - done} rendered, {done} already present" in again.stdout
 
 
 def test_demo_stops_within_seconds_in_its_evaluation_and_a_rerun_resumes(tmp_path):
+    from assembly_sim.datasets.procedural import CATEGORIES
+
+    total = 2 * len(CATEGORIES)
     out = tmp_path / "demo"
     argv = ["demo", "--count", "2", "--out", out, "--no-progress"]
     proc, marker, env = start(argv, tmp_path)
@@ -219,12 +223,12 @@ def test_demo_stops_within_seconds_in_its_evaluation_and_a_rerun_resumes(tmp_pat
     assert took < STOP_WITHIN, f"took {took:.1f} s to stop"
     assert err.strip().splitlines()[-1].endswith("interrupted; finished work is kept, rerun to resume"), err
     kept = results.read_text().splitlines()
-    assert 1 <= len(kept) < 6
+    assert 1 <= len(kept) < total
     again = subprocess.run([sys.executable, "-m", "assembly_sim.cli", *map(str, argv)], capture_output=True,
                            text=True, env=env, timeout=600)
     assert again.returncode == 0, again.stderr
     assert "resuming" in again.stderr and results.read_text().splitlines()[: len(kept)] == kept
-    assert len(results.read_text().splitlines()) == 6 and (out / "evaluation" / "report.html").exists()
+    assert len(results.read_text().splitlines()) == total and (out / "evaluation" / "report.html").exists()
 
 
 def test_a_signal_in_a_deferred_block_is_raised_as_the_block_ends():

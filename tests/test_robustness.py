@@ -664,7 +664,8 @@ def test_demo_goes_on_past_a_failed_assembly_and_says_so_in_its_status(tmp_path,
     rc, lines, stdout = run_out(capsys, "demo", "--count", "1", "--out", tmp_path / "demo", "--no-progress")
     assert rc == 1 and any("simulated judge failure" in line for line in lines)
     assert "1 assemblies failed" in lines[-1] and "report:" in stdout
-    assert len((tmp_path / "demo" / "evaluation" / "results.jsonl").read_text().splitlines()) == 2
+    results = (tmp_path / "demo" / "evaluation" / "results.jsonl").read_text().splitlines()
+    assert len(results) == len(procedural.CATEGORIES) - 1  # one assembly per category, the table failed
 
 
 def test_rollout_refuses_to_overwrite_outputs(tmp_path, capsys):
