@@ -27,6 +27,7 @@ from tqdm import tqdm
 from assembly_sim import atomic_io
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation import results, summary
+from assembly_sim.jsonable import jsonable
 from assembly_sim.physics.verdict import RECORD_FIELDS
 from assembly_sim.report import plots
 
@@ -297,7 +298,7 @@ def build_report(
         _assembly_table(shown),
         "</body></html>",
     ]
-    return "\n".join(parts), results.jsonable(report)
+    return "\n".join(parts), jsonable(report)
 
 
 def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[str, dict[str, Any]]:
