@@ -647,7 +647,8 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
     calls.clear()
     interrupt[0] = False
     result = demo.run_demo(out, predict, count=1, seed=3, progress=False)
-    assert result["summary"]["n_evaluated"] == 3 and len(calls) == 4  # only the two left
+    n = len(procedural.CATEGORIES)  # one assembly per category
+    assert result["summary"]["n_evaluated"] == n and len(calls) == 2 * (n - 1)  # only those left
     assert (out / "evaluation" / "results.jsonl").read_text().startswith(first)
 
 
