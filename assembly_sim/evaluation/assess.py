@@ -72,8 +72,8 @@ def physics_judge(
     from assembly_sim.physics.judge import Judge
     from assembly_sim.physics.scene import PhysicsScene
 
-    if _HULL_CACHE is None:
-        _HULL_CACHE = HullCache(_CACHE_ROOT)
+    if _HULL_CACHE is None or not _HULL_CACHE.matches(config):
+        _HULL_CACHE = HullCache.for_config(config, _CACHE_ROOT)
         _SCENE = PhysicsScene(_HULL_CACHE.obj_dir, config=config)
     _SCENE.config = config
     return Judge(config, _HULL_CACHE, _SCENE)(assembly, poses, reference)

@@ -43,30 +43,17 @@ import numpy as np
 
 from assembly_sim import atomic_io
 from assembly_sim.interrupt import ChildResult, run_child
+from assembly_sim.physics.config import COACD_DEFAULTS, PhysicsConfig
 from assembly_sim.physics.shape import Hull, clean_hull, hulls_key, obj_text
 
 if TYPE_CHECKING:
     from assembly_sim.assembly import Assembly, Part
 
 CACHE_VERSION = 2
-# Measured on the 63 real IKEA parts that are not near-convex (scripts/bench_physics.py --real):
-# CoACD's defaults (threshold 0.05, 150 MCTS iterations) take 4-13 s a part for hulls the
-# free-settling simulation does not need; these take a median 2 s for a median 3 hulls.
-# Fixed seed: CoACD is deterministic for a given seed, so the cache is reproducible.
-COACD_PARAMS: dict[str, Any] = {
-    "threshold": 0.1,
-    "max_convex_hull": 16,
-    "preprocess_mode": "auto",
-    "resolution": 1000,
-    "mcts_nodes": 10,
-    "mcts_iterations": 50,
-    "mcts_max_depth": 2,
-    "merge": True,
-    "seed": 0,
-}
+COACD_PARAMS = COACD_DEFAULTS
 DEFAULT_TIMEOUT = 120.0
-NEAR_CONVEX = 0.04
-MAX_PIECE_HULLS = 128
+NEAR_CONVEX = PhysicsConfig.near_convex
+MAX_PIECE_HULLS = PhysicsConfig.max_piece_hulls
 _MEMORY_SIZE = 4096
 
 
@@ -106,21 +93,26 @@ def concavity(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray | None
     return float(np.sqrt(d2.max())) / diag
 
 
-def simple_hulls(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[Hull], str] | None:
+def simple_hulls(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    near_convex: float = NEAR_CONVEX,
+    max_pieces: int = MAX_PIECE_HULLS,
+) -> tuple[list[Hull], str] | None:
     """The hulls of a mesh that needs no CoACD, or None.
 
-    ``"convex"``: the mesh's surface (its repaired surface samples) lies within ``NEAR_CONVEX``
+    ``"convex"``: the mesh's surface (its repaired surface samples) lies within ``near_convex``
     of its diagonal from its convex hull's boundary. ``"pieces"``: it is made of at most
-    ``MAX_PIECE_HULLS`` connected pieces that are each near-convex in that sense (relative to the
+    ``max_pieces`` connected pieces that are each near-convex in that sense (relative to the
     whole mesh's diagonal): one hull per piece.
     """
     from assembly_sim.physics.surface import part_surface, repair_mesh
 
     surface = part_surface(vertices, faces)
-    if concavity(surface.vertices, surface.faces, surface.points) <= NEAR_CONVEX:
+    if concavity(surface.vertices, surface.faces, surface.points) <= near_convex:
         return [convex_hull_of(vertices)], "convex"  # the input's own vertices: the same hull as ever
     pieces = repair_mesh(vertices, faces).split(only_watertight=False)
-    if not 1 < len(pieces) <= MAX_PIECE_HULLS:
+    if not 1 < len(pieces) <= max_pieces:
         return None
     diag = float(np.linalg.norm(surface.hi - surface.lo))
     hulls = []
@@ -128,7 +120,7 @@ def simple_hulls(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[Hull], s
         v = np.asarray(piece.vertices, dtype=np.float64)
         samples = np.concatenate([v, piece.sample(200, seed=0)]) if piece.area > 0 else v
         own = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
-        if concavity(v, piece.faces, samples) * own > NEAR_CONVEX * diag:
+        if concavity(v, piece.faces, samples) * own > near_convex * diag:
             return None
         hulls.append(convex_hull_of(v))
     return hulls, "pieces"
@@ -197,13 +189,15 @@ def decompose_meshes(
     meshes: list[tuple[np.ndarray, np.ndarray]],
     params: dict[str, Any] | None = None,
     timeout: float = DEFAULT_TIMEOUT,
+    near_convex: float = NEAR_CONVEX,
+    max_pieces: int = MAX_PIECE_HULLS,
 ) -> list[tuple[list[Hull], str]]:
     """Convex decomposition of several meshes, each ``(V (n, 3), F (m, 3))``.
 
-    Meshes :func:`simple_hulls` settles need no CoACD. The others go to CoACD, spread over one
-    subprocess per core (``timeout`` seconds per mesh); if a subprocess dies, each of its
-    unfinished meshes is retried alone so one bad mesh cannot cost the others; a mesh CoACD
-    still fails on gets its convex hull and a warning saying why. A stop request
+    Meshes :func:`simple_hulls` settles (with ``near_convex``, ``max_pieces``) need no CoACD. The
+    others go to CoACD, spread over one subprocess per core (``timeout`` seconds per mesh); if a
+    subprocess dies, each of its unfinished meshes is retried alone so one bad mesh cannot cost
+    the others; a mesh CoACD still fails on gets its convex hull and a warning saying why. A stop request
     (:mod:`assembly_sim.interrupt`) raises :class:`~assembly_sim.interrupt.Interrupted` instead
     of retrying.
 
@@ -215,7 +209,7 @@ def decompose_meshes(
     out: list[tuple[list[Hull], str] | None] = [None] * len(meshes)
     todo = []
     for k, (v, f) in enumerate(meshes):
-        simple = simple_hulls(v, f)
+        simple = simple_hulls(v, f, near_convex, max_pieces)
         if simple is not None:
             out[k] = simple
         else:
@@ -259,6 +253,7 @@ class HullCache:
             cannot be written the hulls are still returned (with a warning) and kept in memory.
         params: CoACD parameters overriding :data:`COACD_PARAMS` (they are part of the key).
         timeout: seconds CoACD may spend on one mesh.
+        near_convex, max_pieces: the rules that spare CoACD (:func:`simple_hulls`; part of the key).
     """
 
     def __init__(
@@ -266,9 +261,13 @@ class HullCache:
         root: str | Path | None = None,
         params: dict[str, Any] | None = None,
         timeout: float = DEFAULT_TIMEOUT,
+        near_convex: float = NEAR_CONVEX,
+        max_pieces: int = MAX_PIECE_HULLS,
     ) -> None:
         self.root = Path(root) if root is not None else default_cache_root()
         self.params = {**COACD_PARAMS, **(params or {})}
+        self.near_convex = float(near_convex)
+        self.max_pieces = int(max_pieces)
         self.timeout = float(timeout)
         self.hits = 0
         self.misses = 0
@@ -277,6 +276,17 @@ class HullCache:
         self._lock = threading.Lock()
         self._inflight: dict[str, threading.Event] = {}
         self._write_warned = False
+
+    @classmethod
+    def for_config(cls, config: PhysicsConfig, root: str | Path | None = None, **kw: Any) -> HullCache:
+        """The cache of the hull settings of ``config`` (CoACD parameters, near-convex rules)."""
+        return cls(root, config.coacd, near_convex=config.near_convex, max_pieces=config.max_piece_hulls,
+                   **kw)
+
+    def matches(self, config: PhysicsConfig) -> bool:
+        """Whether this cache makes the hulls ``config`` asks for."""
+        return (self.params == {**COACD_PARAMS, **config.coacd} and self.near_convex == config.near_convex
+                and self.max_pieces == config.max_piece_hulls)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -302,7 +312,7 @@ class HullCache:
         h = hashlib.sha256()
         h.update(f"assembly-sim-hulls-v{CACHE_VERSION}".encode())
         # The rules that spare CoACD decide the hulls too.
-        rules = {"near_convex": NEAR_CONVEX, "max_piece_hulls": MAX_PIECE_HULLS}
+        rules = {"near_convex": self.near_convex, "max_piece_hulls": self.max_pieces}
         h.update(json.dumps({**self.params, **rules}, sort_keys=True).encode())
         h.update(np.array(v.shape + f.shape, dtype=np.int64).tobytes())
         h.update(v.tobytes())
@@ -401,7 +411,8 @@ class HullCache:
             self.misses += len(missing)
         try:
             if missing:
-                results = decompose_meshes(list(missing.values()), self.params, self.timeout)
+                results = decompose_meshes(list(missing.values()), self.params, self.timeout,
+                                           self.near_convex, self.max_pieces)
                 for key, (hulls, method) in zip(missing, results, strict=True):
                     self._store(key, hulls, method)
                     self._remember(key, hulls)

@@ -8,11 +8,25 @@ Kept free of PyBullet and FCL imports so readers of result files can use it.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 MODES = ("jointed", "welded", "free")
 GRAVITY = 9.81
+# Measured on the 63 real IKEA parts that are not near-convex: CoACD's defaults (threshold 0.05,
+# 150 MCTS iterations) take 4-13 s a part for hulls free settling does not need; these take a
+# median 2 s for a median 3 hulls. Fixed seed: CoACD is deterministic for a given seed.
+COACD_DEFAULTS: dict[str, Any] = {
+    "threshold": 0.1,
+    "max_convex_hull": 16,
+    "preprocess_mode": "auto",
+    "resolution": 1000,
+    "mcts_nodes": 10,
+    "mcts_iterations": 50,
+    "mcts_max_depth": 2,
+    "merge": True,
+    "seed": 0,
+}
 
 
 @dataclass(frozen=True)
@@ -42,6 +56,10 @@ class PhysicsConfig:
         cone_friction: PyBullet's exact friction cone instead of its pyramid approximation.
         displacement_threshold: a settled part moved farther than this is displaced.
         rotation_threshold_deg: ... or turned by more than this.
+        near_convex: collision hulls: a part whose surface lies within this fraction of its
+            diagonal from its convex hull's boundary is its own hull (252 of 260 real parts).
+        max_piece_hulls: ... a part of at most this many near-convex pieces gets a hull each.
+        coacd: CoACD parameters for the other parts (``COACD_DEFAULTS``).
         settle_to_end: free settling runs its whole time even once a part is displaced
             (complete displacement figures). By default it stops at the first displaced part:
             the verdict is known then, the displacement figures of an unstable run are lower
@@ -63,6 +81,9 @@ class PhysicsConfig:
     cone_friction: bool = False
     displacement_threshold: float = 0.02
     rotation_threshold_deg: float = 5.0
+    near_convex: float = 0.04
+    max_piece_hulls: int = 128
+    coacd: dict[str, Any] = field(default_factory=lambda: dict(COACD_DEFAULTS))
     settle_to_end: bool = False
 
     def __post_init__(self) -> None:

@@ -56,7 +56,8 @@ class Judge:
 
     Args:
         config: the physics settings (default :class:`PhysicsConfig`).
-        cache: hull cache for the settling modes (default: :class:`HullCache` at its default root).
+        cache: hull cache for free settling (default: one of ``config``'s hull settings at the
+            default root).
         scene: a :class:`~assembly_sim.physics.scene.PhysicsScene` to settle in (default: one of
             its own, created when first needed; :meth:`close` closes it).
     """
@@ -83,7 +84,7 @@ class Judge:
         if self._cache is None:
             from assembly_sim.physics.collision import HullCache
 
-            self._cache = HullCache()
+            self._cache = HullCache.for_config(self.config)
         return self._cache
 
     @property
