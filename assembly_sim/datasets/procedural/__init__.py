@@ -21,16 +21,29 @@ from typing import Any
 import numpy as np
 
 from assembly_sim.assembly import MAX_PARTS, Assembly, build_assembly
-from assembly_sim.datasets.procedural import chairs, storage, tables
+from assembly_sim.datasets.procedural import (
+    benches,
+    benches_more,
+    chairs,
+    chairs_bases,
+    chairs_frames,
+    desks,
+    desks_more,
+    storage,
+    tables,
+    tables_more,
+)
 from assembly_sim.datasets.procedural.builder import Design, Template, design_problem
 
 __all__ = ["CATEGORIES", "TEMPLATES", "Design", "choose_template", "design", "generate"]
 
-CATEGORIES: tuple[str, ...] = ("chair", "table", "storage")
+CATEGORIES: tuple[str, ...] = ("chair", "table", "storage", "bench", "desk")
 _REGISTRY: dict[str, dict[str, Template]] = {
-    "chair": chairs.TEMPLATES,
-    "table": tables.TEMPLATES,
+    "chair": {**chairs.TEMPLATES, **chairs_bases.TEMPLATES, **chairs_frames.TEMPLATES},
+    "table": {**tables.TEMPLATES, **tables_more.TEMPLATES},
     "storage": storage.TEMPLATES,
+    "bench": {**benches.TEMPLATES, **benches_more.TEMPLATES},
+    "desk": {**desks.TEMPLATES, **desks_more.TEMPLATES},
 }
 TEMPLATES: dict[str, tuple[str, ...]] = {c: tuple(_REGISTRY[c]) for c in CATEGORIES}
 # Redraws of a template's dimensions when a draw would create accidental groups or thin parts.

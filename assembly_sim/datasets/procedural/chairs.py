@@ -10,16 +10,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.builder import Builder, Template, fit_budget, min_thickness
 from assembly_sim.datasets.procedural.components import LEG_STYLES, four, leg_shape, slab
 from assembly_sim.geometry import primitives as prim
+from assembly_sim.geometry import solids
 
 TILT_MAX = np.deg2rad(12.0)
 Range = tuple[float, float]
 
 
 @dataclass
-class _Chair:
+class Chair:
     """Overall chair dimensions (metres) and the derived thickness and clearance limits."""
 
     W: float
@@ -31,44 +33,44 @@ class _Chair:
     clear: float
 
 
-def _dims(
+def chair_dims(
     rng: np.random.Generator,
     width: Range = (0.40, 0.56),
     depth: Range = (0.38, 0.52),
     seat: Range = (0.42, 0.50),
-) -> _Chair:
+) -> Chair:
     W, D, Hs = rng.uniform(*width), rng.uniform(*depth), rng.uniform(*seat)
     Hb = rng.uniform(0.32, 0.52)
     tmin = min_thickness(W, D + 0.1, Hs + Hb)
     st = max(rng.uniform(0.03, 0.055), tmin)
-    return _Chair(W, D, Hs, Hb, st, tmin, tmin)
+    return Chair(W, D, Hs, Hb, st, tmin, tmin)
 
 
-def _seat(b: Builder, rng: np.random.Generator, c: _Chair, max_corner: float = 0.05) -> tuple[int, float]:
+def add_seat(b: Builder, rng: np.random.Generator, c: Chair, max_corner: float = 0.05) -> tuple[int, float]:
     corner = rng.uniform(0.015, max_corner) if rng.random() < 0.4 else 0.0
     seat = b.add(slab(c.W, c.D, c.st, corner), "seat", at=(0, 0, c.Hs - c.st / 2))
     return seat, corner
 
 
-def _legs(
-    b: Builder, rng: np.random.Generator, c: _Chair, seat: int, style: str, corner: float
+def add_legs(
+    b: Builder, rng: np.random.Generator, c: Chair, seat: int, style: str, corner: float
 ) -> tuple[list[int], tuple[float, float, float, float]]:
     """Four legs under the seat; returns their indices (front pair first) and ``(lw, ld, x, y)``."""
     lw = max(rng.uniform(0.032, 0.05), 1.3 * c.tmin)
-    ld = lw if style in ("round", "turned") else lw * rng.uniform(0.85, 1.0)
+    ld = lw if style in ("round", "cone", "turned") else lw * rng.uniform(0.85, 1.0)
     ld = max(ld, 1.3 * c.tmin)
     inset = max(rng.uniform(0.005, 0.035), 0.4 * corner)
     h = c.Hs - c.st
-    shape = leg_shape(style, lw, ld, h, taper=rng.uniform(0.55, 0.8))
+    shape = leg_shape(style, lw, ld, h, taper=rng.uniform(0.55, 0.8), profile=int(rng.integers(0, 3)))
     x, y = c.W / 2 - inset - lw / 2, c.D / 2 - inset - ld / 2
     b.params.update(leg_style=style)
     return four(b, shape, "leg", x, y, h / 2, [seat]), (lw, ld, x, y)
 
 
-def _stretchers(
+def add_stretchers(
     b: Builder,
     rng: np.random.Generator,
-    c: _Chair,
+    c: Chair,
     legs: list[int],
     geom: tuple[float, float, float, float],
     kind: int,
@@ -97,23 +99,33 @@ def _stretchers(
     b.params.update(stretchers=kind)
 
 
-def _back_panel(b: Builder, c: _Chair, seat: int, width: float, bt: float, y_rear: float, tilt: float) -> int:
-    """A back panel standing on the seat, its bottom rear edge at ``y_rear``, leaning back by ``tilt``."""
-    dy = c.Hb * np.tan(tilt)
+def add_back(
+    b: Builder, c: Chair, seat: int, width: float, bt: float, y_rear: float, tilt: float,
+    rng: np.random.Generator | None = None, min_side: float = 0.0,
+) -> int:
+    """A back standing on the seat, its bottom rear edge at ``y_rear``, leaning back by ``tilt``.
+
+    Without ``rng`` a plain board; with it a board, a frame, slats, spindles or a board with a
+    hand hole (:func:`~assembly_sim.datasets.procedural.shapes.back_panel`), side borders at
+    least ``min_side`` wide.
+    """
     y1 = y_rear - bt
     b.params.update(back_tilt_deg=float(np.rad2deg(tilt)))
-    return b.add(
-        prim.sheared_box((width, bt, c.Hb), (0, dy)),
-        "back",
-        at=(0, y1 + bt / 2 + dy / 2, c.Hs + c.Hb / 2),
-        joins=[seat],
-    )
+    style = "panel" if rng is None else str(rng.choice(shapes.BACK_STYLES, p=[0.3, 0.2, 0.2, 0.15, 0.15]))
+    if rng is None:
+        dy = c.Hb * np.tan(tilt)
+        back = prim.sheared_box((width, bt, c.Hb), (0, dy), center=(0, bt / 2 + dy / 2, c.Hb / 2))
+    else:
+        back = shapes.back_panel(style, rng, width, bt, c.Hb, c.tmin, min_side)
+        back = shapes.sheared(back.transformed(None, (0, bt / 2, 0)), (0.0, np.tan(tilt)))
+        b.params.update(back=style)
+    return b.add(back, "back", at=(0, y1, c.Hs), joins=[seat])
 
 
-def _arms(
+def add_arms(
     b: Builder,
     rng: np.random.Generator,
-    c: _Chair,
+    c: Chair,
     seat: int,
     backs: tuple[int, int],
     y_back: float,
@@ -137,6 +149,16 @@ def _arms(
     ys = [y_post + pd / 2]
     if posts == 2:
         ys.append(0.5 * (y_post + y_back))
+    if posts == 1 and rng.random() < 0.6:
+        # One bent piece: the post reaches into the rest, so the union is one solid.
+        arm = solids.union(
+            rest.transformed(None, (0, 0.5 * (front + y_back), c.Hs + ha + rt / 2)),
+            prim.box((aw, pd, ha + rt / 2), center=(0, ys[0], c.Hs + (ha + rt / 2) / 2)),
+        )
+        for sx, back in zip((-1, 1), backs, strict=True):
+            b.add(arm, "arm", at=(sx * xc, 0, 0), joins=[seat, back])
+        b.params.update(arm_posts=posts, arms="one_piece")
+        return
     for sx, back in zip((-1, 1), backs, strict=True):
         r = b.add(rest, "armrest", at=(sx * xc, 0.5 * (front + y_back), c.Hs + ha + rt / 2), joins=[back])
         for yp in ys:
@@ -144,29 +166,29 @@ def _arms(
     b.params.update(arm_posts=posts)
 
 
-def _arm_dims(rng: np.random.Generator, c: _Chair) -> tuple[float, float, float]:
+def arm_dims(rng: np.random.Generator, c: Chair) -> tuple[float, float, float]:
     aw = max(rng.uniform(0.04, 0.065), c.tmin)
     ha = rng.uniform(0.17, 0.24)
     rt = max(rng.uniform(0.022, 0.035), c.tmin)
     return aw, ha, rt
 
 
-def _back_thickness(rng: np.random.Generator, c: _Chair) -> float:
+def back_thickness(rng: np.random.Generator, c: Chair) -> float:
     return max(rng.uniform(0.02, 0.035), c.tmin)
 
 
 def four_leg(rng: np.random.Generator, max_parts: int) -> Builder:
     """Seat on four legs (box, tapered, round or turned) with a panel back; optional cushion."""
-    c = _dims(rng)
+    c = chair_dims(rng)
     b = Builder()
     style = str(rng.choice(LEG_STYLES))
     cushion = rng.random() < 0.35
     counts = fit_budget(6, {"cushion": int(cushion)}, [("cushion", 0)], max_parts)
-    seat, corner = _seat(b, rng, c)
-    _legs(b, rng, c, seat, style, corner)
-    bt, e = _back_thickness(rng, c), rng.uniform(0.0, 0.02)
+    seat, corner = add_seat(b, rng, c)
+    add_legs(b, rng, c, seat, style, corner)
+    bt, e = back_thickness(rng, c), rng.uniform(0.0, 0.02)
     back_w = c.W - 2 * rng.uniform(0.0, 0.04)
-    _back_panel(b, c, seat, back_w, bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX))
+    add_back(b, c, seat, back_w, bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX), rng)
     if counts["cushion"]:
         m = rng.uniform(0.01, 0.03)
         ch = max(rng.uniform(0.04, 0.07), c.tmin)
@@ -178,21 +200,21 @@ def four_leg(rng: np.random.Generator, max_parts: int) -> Builder:
 
 def stretcher(rng: np.random.Generator, max_parts: int) -> Builder:
     """Four box legs tied by side, H or box stretchers; panel back."""
-    c = _dims(rng)
+    c = chair_dims(rng)
     b = Builder()
     kind = int(rng.choice([2, 3, 4]))
     counts = fit_budget(6, {"stretchers": kind}, [("stretchers", 3), ("stretchers", 2)], max_parts)
-    seat, corner = _seat(b, rng, c)
-    legs, geom = _legs(b, rng, c, seat, "box", corner)
-    _stretchers(b, rng, c, legs, geom, counts["stretchers"])
-    bt, e = _back_thickness(rng, c), rng.uniform(0.0, 0.02)
-    _back_panel(b, c, seat, c.W - 2 * rng.uniform(0.0, 0.03), bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX))
+    seat, corner = add_seat(b, rng, c)
+    legs, geom = add_legs(b, rng, c, seat, "box", corner)
+    add_stretchers(b, rng, c, legs, geom, counts["stretchers"])
+    bt, e = back_thickness(rng, c), rng.uniform(0.0, 0.02)
+    add_back(b, c, seat, c.W - 2 * rng.uniform(0.0, 0.03), bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX), rng)
     return b
 
 
 def armchair(rng: np.random.Generator, max_parts: int) -> Builder:
     """Four legs, a vertical full-width back and two armrests on posts; optional side stretchers."""
-    c = _dims(rng, width=(0.48, 0.62))
+    c = chair_dims(rng, width=(0.48, 0.62))
     b = Builder()
     style = str(rng.choice(LEG_STYLES))
     posts = int(rng.choice([1, 2]))
@@ -200,21 +222,21 @@ def armchair(rng: np.random.Generator, max_parts: int) -> Builder:
     counts = fit_budget(
         8, {"posts": 2 * posts, "stretchers": stretch}, [("stretchers", 0), ("posts", 2)], max_parts
     )
-    aw, ha, rt = _arm_dims(rng, c)
+    aw, ha, rt = arm_dims(rng, c)
     c.Hb = max(c.Hb, ha + rt + 0.08)
-    seat, corner = _seat(b, rng, c, max_corner=0.03)
-    legs, geom = _legs(b, rng, c, seat, style, corner)
-    _stretchers(b, rng, c, legs, geom, counts["stretchers"])
-    bt, e = _back_thickness(rng, c), rng.uniform(0.0, 0.02)
-    back = _back_panel(b, c, seat, c.W, bt, c.D / 2 - e, 0.0)
+    seat, corner = add_seat(b, rng, c, max_corner=0.03)
+    legs, geom = add_legs(b, rng, c, seat, style, corner)
+    add_stretchers(b, rng, c, legs, geom, counts["stretchers"])
+    bt, e = back_thickness(rng, c), rng.uniform(0.0, 0.02)
+    back = add_back(b, c, seat, c.W, bt, c.D / 2 - e, 0.0, rng, min_side=aw)
     y_back = c.D / 2 - e - bt
-    _arms(b, rng, c, seat, (back, back), y_back, c.W / 2 - aw / 2, aw, ha, rt, counts["posts"] // 2, corner)
+    add_arms(b, rng, c, seat, (back, back), y_back, c.W / 2 - aw / 2, aw, ha, rt, counts["posts"] // 2, corner)
     return b
 
 
 def slatted_back(rng: np.random.Generator, max_parts: int) -> Builder:
     """Back of two posts, a top rail and horizontal slats or vertical spindles; optional stretchers, arms."""
-    c = _dims(rng)
+    c = chair_dims(rng)
     b = Builder()
     arms = rng.random() < 0.35
     kind = int(rng.choice([0, 2, 4], p=[0.4, 0.3, 0.3]))
@@ -241,13 +263,13 @@ def slatted_back(rng: np.random.Generator, max_parts: int) -> Builder:
     pd = max(rng.uniform(0.03, 0.045), 1.3 * c.tmin)
     m, e = rng.uniform(0.0, 0.015), rng.uniform(0.0, 0.015)
     rh = max(rng.uniform(0.04, 0.08), c.tmin)
-    aw, ha, rt = _arm_dims(rng, c)
+    aw, ha, rt = arm_dims(rng, c)
     if counts["arms"]:
         c.Hb = max(c.Hb, ha + rt + rh + 0.05)
     hp = c.Hb - rh
-    seat, corner = _seat(b, rng, c, max_corner=0.03)
-    legs, geom = _legs(b, rng, c, seat, style, corner)
-    _stretchers(b, rng, c, legs, geom, counts["stretchers"])
+    seat, corner = add_seat(b, rng, c, max_corner=0.03)
+    legs, geom = add_legs(b, rng, c, seat, style, corner)
+    add_stretchers(b, rng, c, legs, geom, counts["stretchers"])
     y0 = c.D / 2 - e - pd
     xo = c.W / 2 - m
     post = prim.sheared_box((pw, pd, hp), (0, hp * tan))
@@ -288,159 +310,7 @@ def slatted_back(rng: np.random.Generator, max_parts: int) -> Builder:
     b.params.update(back="spindles" if vertical else "slats", slats=n)
     if counts["arms"]:
         aw = min(max(pw * rng.uniform(0.85, 1.0), c.tmin), pw)
-        _arms(b, rng, c, seat, (posts[0], posts[1]), y0, xo - pw / 2, aw, ha, rt, 1, corner)
-    return b
-
-
-def sled(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Seat on uprights standing on two floor runners (a sled base); optional cross bar; panel back."""
-    c = _dims(rng)
-    b = Builder()
-    pairs = rng.random() < 0.6
-    cross = rng.random() < 0.6
-    counts = fit_budget(
-        4, {"uprights": 4 if pairs else 2, "cross": int(cross)}, [("cross", 0), ("uprights", 2)], max_parts
-    )
-    seat, _ = _seat(b, rng, c)
-    rw = max(rng.uniform(0.025, 0.04), c.tmin)
-    rh = max(rng.uniform(0.025, 0.04), c.tmin)
-    xr = c.W / 2 - rng.uniform(0.0, 0.04) - rw / 2
-    lr, yr = c.D * rng.uniform(0.95, 1.15), rng.uniform(-0.02, 0.02)
-    runner = prim.box((rw, lr, rh))
-    runners = [b.add(runner, "runner", at=(sx * xr, yr, rh / 2)) for sx in (-1, 1)]
-    uh = c.Hs - c.st - rh
-    if counts["uprights"] == 4:
-        ud = max(rng.uniform(0.025, 0.04), c.tmin)
-        yf = max(yr - lr / 2 + rng.uniform(0.02, 0.06), -c.D / 2) + ud / 2
-        yb = min(yr + lr / 2 - rng.uniform(0.02, 0.06), c.D / 2) - ud / 2
-        ys = [yf, yb]
-    else:
-        ud = c.D * rng.uniform(0.25, 0.5)
-        ys = [0.0]
-    upright = prim.box((rw, ud, uh))
-    for sx, rn in zip((-1, 1), runners, strict=True):
-        for y in ys:
-            b.add(upright, "upright", at=(sx * xr, y, rh + uh / 2), joins=[rn, seat])
-    if counts["cross"]:
-        # Between the upright pairs, or behind a single wide upright: never under an upright,
-        # whose inner face is flush with the runner's and would meet the bar along an edge.
-        cd = max(rng.uniform(0.02, 0.035), c.tmin)
-        if len(ys) == 2:
-            yc = 0.5 * (ys[0] + ys[1])
-        else:
-            yc = 0.5 * (ud / 2 + yr + lr / 2)
-        b.add(prim.box((2 * xr - rw, cd, rh)), "cross_bar", at=(0, yc, rh / 2), joins=runners)
-    bt, e = _back_thickness(rng, c), rng.uniform(0.0, 0.02)
-    _back_panel(b, c, seat, c.W - 2 * rng.uniform(0.0, 0.03), bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX))
-    return b
-
-
-def swivel(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Office chair: star base (hub and 4-5 spokes), column, optional seat plate and arms."""
-    c = _dims(rng, width=(0.44, 0.56))
-    b = Builder()
-    n = 5 if rng.random() < 0.75 else 4
-    plate = rng.random() < 0.6
-    arms = rng.random() < 0.4
-    counts = fit_budget(
-        4,
-        {"spokes": n, "plate": int(plate), "arms": 4 * arms},
-        [("arms", 0), ("plate", 0), ("spokes", 4)],
-        max_parts,
-    )
-    n = counts["spokes"]
-    half = np.pi / (2 * n)
-    a = max(rng.uniform(0.04, 0.055), c.tmin / (0.85 * 2 * np.tan(half)))
-    facet = 2 * a * np.tan(half)
-    hh = rng.uniform(0.06, 0.09)
-    sw = min(max(rng.uniform(0.55, 0.8) * facet, c.tmin), 0.85 * facet)
-    sh = min(max(rng.uniform(0.03, 0.045), c.tmin), hh - 0.015)
-    ls = rng.uniform(0.2, 0.28)
-    theta0 = -np.pi / 2
-    hub = b.add(prim.prism(prim.regular_polygon(2 * n, apothem=a, normal_angle=theta0), 0.0, hh), "hub")
-    spoke = prim.box((ls, sw, sh))
-    for k in range(n):
-        th = theta0 + 2 * np.pi * k / n
-        r = a + ls / 2
-        b.add(
-            spoke,
-            "spoke",
-            at=(r * np.cos(th), r * np.sin(th), sh / 2),
-            rotation=prim.rotation_z(th),
-            joins=[hub],
-        )
-    rc = min(max(rng.uniform(0.55, 0.8) * a, c.tmin / 2), 0.9 * a)
-    pt = max(rng.uniform(0.015, 0.03), c.tmin) if counts["plate"] else 0.0
-    col_h = c.Hs - c.st - hh - pt
-    column = b.add(prim.cylinder(rc, col_h, 24), "column", at=(0, 0, hh + col_h / 2), joins=[hub])
-    under = column
-    if counts["plate"]:
-        size = rng.uniform(0.15, 0.25, size=2)
-        under = b.add(
-            prim.box((size[0], size[1], pt)), "plate", at=(0, 0, hh + col_h + pt / 2), joins=[column]
-        )
-    seat, corner = _seat(b, rng, c, max_corner=0.04)
-    b.join(seat, under)
-    bt, e = _back_thickness(rng, c), rng.uniform(0.0, 0.02)
-    if counts["arms"]:
-        aw, ha, rt = _arm_dims(rng, c)
-        c.Hb = max(c.Hb, ha + rt + 0.08)
-        back = _back_panel(b, c, seat, c.W, bt, c.D / 2 - e, 0.0)
-        _arms(b, rng, c, seat, (back, back), c.D / 2 - e - bt, c.W / 2 - aw / 2, aw, ha, rt, 1, corner)
-    else:
-        _back_panel(b, c, seat, c.W - 2 * rng.uniform(0.0, 0.04), bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX))
-    b.params.update(spokes=n)
-    return b
-
-
-def block(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Lounge chair: a solid seat block (or a seat between two side panels), a back, optional arm blocks."""
-    c = _dims(rng, width=(0.5, 0.75), depth=(0.5, 0.7), seat=(0.36, 0.45))
-    b = Builder()
-    panels = rng.random() < 0.35
-    arms = (not panels) and rng.random() < 0.4
-    counts = fit_budget(2, {"panels": 2 * panels, "arms": 2 * arms}, [("arms", 0), ("panels", 0)], max_parts)
-    bt = max(rng.uniform(0.04, 0.1), c.tmin)
-    if counts["panels"]:
-        pt = max(rng.uniform(0.04, 0.07), c.tmin)
-        ha = rng.uniform(0.12, 0.22)
-        panel = prim.box((pt, c.D, c.Hs + ha))
-        sides = [
-            b.add(panel, "side_panel", at=(sx * (c.W / 2 - pt / 2), 0, (c.Hs + ha) / 2)) for sx in (-1, 1)
-        ]
-        st = max(rng.uniform(0.06, 0.12), c.tmin)
-        seat = b.add(prim.box((c.W - 2 * pt, c.D, st)), "seat", at=(0, 0, c.Hs - st / 2), joins=sides)
-        back = prim.box((c.W - 2 * pt, bt, c.Hb))
-        b.add(back, "back", at=(0, c.D / 2 - bt / 2, c.Hs + c.Hb / 2), joins=[seat, *sides])
-        b.params.update(base="panels")
-        return b
-    corner = rng.uniform(0.02, 0.06) if rng.random() < 0.4 else 0.0
-    seat = b.add(slab(c.W, c.D, c.Hs, corner), "seat", at=(0, 0, c.Hs / 2))
-    behind = rng.random() < 0.5
-    if behind:
-        back = b.add(
-            prim.box((c.W, bt, c.Hs + c.Hb)),
-            "back",
-            at=(0, c.D / 2 + bt / 2, (c.Hs + c.Hb) / 2),
-            joins=[seat],
-        )
-        y_back = c.D / 2
-    else:
-        tilt = 0.0 if counts["arms"] else rng.uniform(0.0, TILT_MAX)
-        back = _back_panel(b, c, seat, c.W, bt, c.D / 2, tilt)
-        y_back = c.D / 2 - bt
-    if counts["arms"]:
-        aw = rng.uniform(0.07, 0.13)
-        ha = rng.uniform(0.12, min(0.2, c.Hb - 0.05))
-        arm = slab(aw, y_back + c.D / 2, ha)
-        for sx in (-1, 1):
-            b.add(
-                arm,
-                "arm",
-                at=(sx * (c.W / 2 - aw / 2), 0.5 * (y_back - c.D / 2), c.Hs + ha / 2),
-                joins=[seat, back],
-            )
-    b.params.update(base="block", back="behind" if behind else "on_seat")
+        add_arms(b, rng, c, seat, (posts[0], posts[1]), y0, xo - pw / 2, aw, ha, rt, 1, corner)
     return b
 
 
@@ -449,7 +319,4 @@ TEMPLATES: dict[str, Template] = {
     "stretcher": Template(stretcher, 8),
     "armchair": Template(armchair, 10),
     "slatted_back": Template(slatted_back, 10),
-    "sled": Template(sled, 6),
-    "swivel": Template(swivel, 8),
-    "block": Template(block, 2),
 }

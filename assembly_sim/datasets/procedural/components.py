@@ -8,18 +8,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.builder import Builder
 from assembly_sim.geometry import primitives as prim
 
-LEG_STYLES = ("box", "tapered", "round", "turned")
+LEG_STYLES = ("box", "tapered", "round", "cone", "turned")
 # Legs with flat vertical faces all the way down, so stretchers can butt against them.
 FLAT_LEG_STYLES = ("box",)
 
 
 def leg_shape(
-    style: str, width: float, depth: float, height: float, taper: float = 0.7, straight: float = 0.0
+    style: str, width: float, depth: float, height: float, taper: float = 0.7, straight: float = 0.0,
+    profile: int = 0,
 ) -> prim.Mesh:
-    """A leg centred at the origin: ``box``, ``tapered`` (narrowing down), ``round`` or ``turned`` (cone).
+    """A leg centred at the origin: ``box``, ``tapered`` (narrowing down), ``round``, ``cone``
+    (a round leg narrowing down) or ``turned`` (lathe-turned, concave: see
+    :func:`~assembly_sim.datasets.procedural.shapes.turned_leg`, ``profile`` picks its profile).
 
     ``straight`` keeps the top of a tapered leg untapered (for aprons); round legs use ``width`` as diameter.
     """
@@ -29,8 +33,10 @@ def leg_shape(
         return prim.tapered_box((width, depth), height, taper, straight)
     if style == "round":
         return prim.cylinder(width / 2, height, segments=16)
-    if style == "turned":
+    if style == "cone":
         return prim.cone_frustum(width / 2 * taper, width / 2, height, segments=16)
+    if style == "turned":
+        return shapes.turned_leg(width / 2, height, profile)
     raise ValueError(f"unknown leg style {style!r}")
 
 

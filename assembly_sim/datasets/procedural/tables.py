@@ -11,13 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.builder import Builder, Template, fit_budget, min_thickness
 from assembly_sim.datasets.procedural.components import four, leg_shape, slab
 from assembly_sim.geometry import primitives as prim
+from assembly_sim.geometry import solids
 
 
 @dataclass
-class _Table:
+class Table:
     """Overall table dimensions (metres) and the derived thickness and clearance limits."""
 
     W: float
@@ -28,26 +30,26 @@ class _Table:
     clear: float
 
 
-def _dims(
+def table_dims(
     rng: np.random.Generator,
     width: tuple[float, float] = (0.8, 1.6),
     depth_ratio: tuple[float, float] = (0.5, 0.8),
     height: tuple[float, float] = (0.45, 0.78),
     round_top: bool = False,
-) -> _Table:
+) -> Table:
     W = rng.uniform(*width)
     D = W if round_top else float(np.clip(W * rng.uniform(*depth_ratio), 0.45, 1.0))
     H = rng.uniform(*height)
     tmin = min_thickness(W, D, H)
-    return _Table(W, D, H, max(rng.uniform(0.025, 0.045), tmin), tmin, tmin)
+    return Table(W, D, H, max(rng.uniform(0.025, 0.045), tmin), tmin, tmin)
 
 
-def _top(b: Builder, rng: np.random.Generator, c: _Table, style: str, max_corner: float) -> tuple[int, float]:
+def add_top(b: Builder, rng: np.random.Generator, c: Table, style: str, max_corner: float) -> tuple[int, float]:
     corner = rng.uniform(0.03, max_corner) if style == "rounded" else 0.0
     return b.add(slab(c.W, c.D, c.tt, corner), "top", at=(0, 0, c.H - c.tt / 2)), corner
 
 
-def _planks(b: Builder, c: _Table, k: int) -> list[int]:
+def _planks(b: Builder, c: Table, k: int) -> list[int]:
     """A top of ``k`` equal planks running front to back, each butting against the next."""
     w = c.W / k
     plank = prim.box((w, c.D, c.tt))
@@ -59,7 +61,7 @@ def _planks(b: Builder, c: _Table, k: int) -> list[int]:
 
 def _aprons(
     b: Builder,
-    c: _Table,
+    c: Table,
     legs: list[int],
     x: float,
     y: float,
@@ -83,14 +85,31 @@ def _aprons(
     ]
 
 
-def _apron_dims(rng: np.random.Generator, c: _Table) -> tuple[float, float, float]:
+def _leg_frames(
+    b: Builder, c: Table, leg: prim.Mesh, x: float, y: float, ld: float, bars: list[prim.Mesh],
+) -> list[int]:
+    """Two side frames at ``x = +-x``, each a front and a back leg (``y = +-y``) joined by ``bars``
+    (drawn for the right frame, relative to its legs' axis) into one part, as tables come.
+
+    The bars reach into the legs, so each frame is one solid; the left frame is the right one
+    turned about z (the same part). Returns ``[fl, fr, bl, br]``: each leg's frame.
+    """
+    h = c.H - c.tt
+    shape = solids.union(leg.transformed(None, (0, -y, h / 2)), leg.transformed(None, (0, y, h / 2)), *bars)
+    right = b.add(shape, "leg_frame", at=(x, 0, 0))
+    left = b.add(shape, "leg_frame", at=(-x, 0, 0), rotation=prim.rotation_z(np.pi))
+    b.params.update(leg_frames=True)
+    return [left, right, left, right]
+
+
+def _apron_dims(rng: np.random.Generator, c: Table) -> tuple[float, float, float]:
     at = max(rng.uniform(0.018, 0.03), c.tmin)
     return at, rng.uniform(0.0, 0.01), rng.uniform(0.06, 0.12)
 
 
 def apron(rng: np.random.Generator, max_parts: int) -> Builder:
     """Four legs (box or tapered below the aprons) joined by aprons; board, rounded or plank top."""
-    c = _dims(rng)
+    c = table_dims(rng)
     b = Builder()
     style = str(rng.choice(["box", "tapered"]))
     top_style = str(rng.choice(["box", "rounded", "planks"], p=[0.3, 0.2, 0.5]))
@@ -108,13 +127,20 @@ def apron(rng: np.random.Generator, max_parts: int) -> Builder:
     if top_style == "planks":
         tops = _planks(b, c, counts["top"])
     else:
-        tops = [_top(b, rng, c, top_style, max_corner)[0]]
+        tops = [add_top(b, rng, c, top_style, max_corner)[0]]
     h = c.H - c.tt
     straight = ah + rng.uniform(0.01, 0.03)
     leg = leg_shape(style, lw, lw, h, taper=rng.uniform(0.55, 0.8), straight=straight)
     x, y = c.W / 2 - ov - lw / 2, c.D / 2 - ov - lw / 2
-    legs = four(b, leg, "leg", x, y, h / 2, [])
-    parts = legs + _aprons(b, c, legs, x, y, lw, lw, at, ai, ah)
+    if rng.random() < 0.5:
+        side = prim.box((at, 2 * y, ah), center=(lw / 2 - ai - at / 2, 0, h - ah / 2))
+        fl, fr, bl, br = _leg_frames(b, c, leg, x, y, lw, [side])
+        across = prim.box((2 * x - lw, at, ah))
+        yo = y + lw / 2 - ai - at / 2
+        parts = [fl, fr] + [b.add(across, "apron", at=(0, sy * yo, h - ah / 2), joins=[fl, fr]) for sy in (-1, 1)]
+    else:
+        legs = four(b, leg, "leg", x, y, h / 2, [])
+        parts = legs + _aprons(b, c, legs, x, y, lw, lw, at, ai, ah)
     for p in parts:
         b.join_flush(p, tops)
     b.params.update(leg_style=style, top=top_style, planks=counts["top"] if top_style == "planks" else 0)
@@ -123,7 +149,7 @@ def apron(rng: np.random.Generator, max_parts: int) -> Builder:
 
 def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
     """Four box legs, side stretchers near the floor carrying a board or slatted shelf; optional aprons."""
-    c = _dims(rng, height=(0.45, 0.76))
+    c = table_dims(rng, height=(0.45, 0.76))
     b = Builder()
     aprons = rng.random() < 0.65
     top_style = str(
@@ -157,25 +183,46 @@ def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
     if counts["top"] < 2:
         top_style = "box" if top_style == "planks" else top_style
     tops = (
-        _planks(b, c, counts["top"]) if top_style == "planks" else [_top(b, rng, c, top_style, max_corner)[0]]
+        _planks(b, c, counts["top"]) if top_style == "planks" else [add_top(b, rng, c, top_style, max_corner)[0]]
     )
     h = c.H - c.tt
-    legs = four(b, prim.box((lw, ld, h)), "leg", x, y, h / 2, [])
-    parts = list(legs)
-    if counts["aprons"]:
-        parts += _aprons(b, c, legs, x, y, lw, ld, at, ai, ah)
-    for p in parts:
-        b.join_flush(p, tops)
     sw = min(max(lw * rng.uniform(0.5, 0.8), c.tmin), lw)
     sh = max(rng.uniform(0.02, 0.035), c.tmin)
     zs = max(rng.uniform(0.1, 0.22) * h, 0.06)
-    rail = prim.box((sw, 2 * y - ld, sh))
-    fl, fr, bl, br = legs
-    rails = [
-        b.add(rail, "stretcher", at=(sx * x, 0, zs), joins=[f, r]) for sx, f, r in ((-1, fl, bl), (1, fr, br))
-    ]
+    if rng.random() < 0.5:
+        # Legs, side stretcher (and side apron) welded or glued into two side frames.
+        bars = [prim.box((sw, 2 * y, sh), center=(0, 0, zs))]
+        if counts["aprons"]:
+            bars.append(prim.box((at, 2 * y, ah), center=(lw / 2 - ai - at / 2, 0, h - ah / 2)))
+        legs = _leg_frames(b, c, prim.box((lw, ld, h)), x, y, ld, bars)
+        parts = legs[:2]
+        if counts["aprons"]:
+            across = prim.box((2 * x - lw, at, ah))
+            yo = y + ld / 2 - ai - at / 2
+            parts += [b.add(across, "apron", at=(0, sy * yo, h - ah / 2), joins=legs[:2]) for sy in (-1, 1)]
+        rails = legs[:2]
+    else:
+        legs = four(b, prim.box((lw, ld, h)), "leg", x, y, h / 2, [])
+        parts = list(legs)
+        if counts["aprons"]:
+            parts += _aprons(b, c, legs, x, y, lw, ld, at, ai, ah)
+        rail = prim.box((sw, 2 * y - ld, sh))
+        fl, fr, bl, br = legs
+        rails = [
+            b.add(rail, "stretcher", at=(sx * x, 0, zs), joins=[f, r]) for sx, f, r in ((-1, fl, bl), (1, fr, br))
+        ]
+    for p in parts:
+        b.join_flush(p, tops)
     st = max(rng.uniform(0.018, 0.03), c.tmin)
     n = counts["shelf"]
+    if n > 1 and rng.random() < 0.5:
+        # The slats joined by battens underneath (between the rails): one concave part.
+        bw, g = max(rng.uniform(0.02, 0.03), c.tmin), max(rng.uniform(0.01, 0.02), c.clear)
+        xb = x - sw / 2 - g - bw / 2
+        shelf = shapes.slatted_board(2 * x + lw, shelf_y, n, c.clear, st, [-xb, xb], bw, rng.uniform(0.02, 0.035))
+        b.add(shelf, "shelf", at=(0, 0, zs + sh / 2 + st), joins=rails)
+        b.params.update(top=top_style, aprons=bool(counts["aprons"]), shelf_slats=n, shelf="one_piece")
+        return b
     depth = (shelf_y - (n - 1) * c.clear) / n
     board = prim.box((2 * x + lw, depth, st))
     for j in range(n):
@@ -187,14 +234,14 @@ def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
 
 def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
     """Two trestle ends (foot, upright, optional bearer) joined by one or two stretchers."""
-    c = _dims(rng, width=(1.0, 1.8), depth_ratio=(0.45, 0.65), height=(0.62, 0.78))
+    c = table_dims(rng, width=(1.0, 1.8), depth_ratio=(0.45, 0.65), height=(0.62, 0.78))
     b = Builder()
     bearers = rng.random() < 0.6
     second = rng.random() < 0.4
     counts = fit_budget(
         6, {"bearers": 2 * bearers, "second": int(second)}, [("second", 0), ("bearers", 0)], max_parts
     )
-    top, _ = _top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.15, 0.3 * c.D))
+    top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.15, 0.3 * c.D))
     fw = max(rng.uniform(0.05, 0.09), c.tmin)
     fh = max(rng.uniform(0.04, 0.07), c.tmin)
     lf = c.D * rng.uniform(0.75, 0.95)
@@ -207,7 +254,17 @@ def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
     upright = prim.box((uw, ud, uh))
     bearer = prim.box((fw, c.D * rng.uniform(0.6, 0.85), bh)) if counts["bearers"] else None
     ups = []
-    for sx in (-1, 1):
+    one_piece = rng.random() < 0.5
+    if one_piece:
+        # Each end one part: the upright reaches halfway into the foot (and the bearer), so the
+        # union is one solid.
+        z0, z1 = fh / 2, fh + uh + (bh / 2 if bearer is not None else 0.0)
+        parts = [foot.transformed(None, (0, 0, fh / 2)), prim.box((uw, ud, z1 - z0), center=(0, 0, (z0 + z1) / 2))]
+        if bearer is not None:
+            parts.append(bearer.transformed(None, (0, 0, fh + uh + bh / 2)))
+        end = solids.union(*parts)
+        ups = [b.add(end, "trestle_end", at=(sx * xf, 0, 0), joins=[top]) for sx in (-1, 1)]
+    for sx in (-1, 1) if not ups else ():
         f = b.add(foot, "foot", at=(sx * xf, 0, fh / 2))
         u = b.add(upright, "upright", at=(sx * xf, 0, fh + uh / 2), joins=[f])
         ups.append(u)
@@ -221,14 +278,14 @@ def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
     b.add(beam, "stretcher", at=(0, 0, fh + uh * rng.uniform(0.5, 0.7)), joins=ups)
     if counts["second"]:
         b.add(beam, "stretcher", at=(0, 0, fh + uh * rng.uniform(0.12, 0.22)), joins=ups)
-    b.params.update(bearers=bool(counts["bearers"]), stretchers=1 + counts["second"])
+    b.params.update(bearers=bool(counts["bearers"]), stretchers=1 + counts["second"], one_piece=one_piece)
     return b
 
 
 def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     """A top on one central support: a plinth block, or a column on a disc or cross base."""
     round_top = rng.random() < 0.5
-    c = _dims(rng, width=(0.6, 1.1), depth_ratio=(0.6, 0.95), height=(0.45, 0.76), round_top=round_top)
+    c = table_dims(rng, width=(0.6, 1.1), depth_ratio=(0.6, 0.95), height=(0.45, 0.76), round_top=round_top)
     b = Builder()
     plinth = rng.random() < 0.35 or max_parts < 3
     cross = rng.random() < 0.45
@@ -236,7 +293,7 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     if round_top:
         top = b.add(prim.cylinder(c.W / 2, c.tt, 48), "top", at=(0, 0, c.H - c.tt / 2))
     else:
-        top, _ = _top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.12, 0.3 * c.D))
+        top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.12, 0.3 * c.D))
     h = c.H - c.tt
     if plinth:
         s = rng.uniform(0.35, 0.6, size=2)
@@ -246,7 +303,14 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     counts = fit_budget(3, {"cross": 2 * cross, "plate": int(plate)}, [("plate", 0), ("cross", 0)], max_parts)
     rb = min(c.W, c.D) * rng.uniform(0.3, 0.42)
     rc = max(rng.uniform(0.035, 0.07), c.tmin)
-    if counts["cross"]:
+    star = counts["cross"] and rng.random() < 0.5
+    if star:
+        fw = max(rng.uniform(0.05, 0.08), c.tmin)
+        hb = max(rng.uniform(0.03, 0.05), c.tmin)
+        rc = max(rc, 0.75 * fw)
+        base = b.add(shapes.star_base(int(rng.choice([3, 4, 5])), rb, fw, hb, rc, 0.0), "star_base")
+        feet = []
+    elif counts["cross"]:
         fw = max(rng.uniform(0.05, 0.08), c.tmin)
         hb = max(rng.uniform(0.03, 0.05), c.tmin)
         base = b.add(prim.box((2 * rb, fw, hb)), "foot", at=(0, 0, hb / 2))
@@ -259,7 +323,8 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
         feet = []
     pt = max(rng.uniform(0.02, 0.035), c.tmin) if counts["plate"] else 0.0
     ch = h - hb - pt
-    column = b.add(prim.cylinder(rc, ch, 24), "column", at=(0, 0, hb + ch / 2), joins=[base, *feet])
+    col = shapes.turned_leg(rc, ch, int(rng.integers(0, 3)), 24) if rng.random() < 0.4 else prim.cylinder(rc, ch, 24)
+    column = b.add(col, "column", at=(0, 0, hb + ch / 2), joins=[base, *feet])
     if counts["plate"]:
         size = min(c.W, c.D) * rng.uniform(0.3, 0.5)
         shape = (
@@ -271,14 +336,14 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     else:
         b.join(column, top)
     b.params.update(
-        base="cross" if counts["cross"] else "disc", round_top=round_top, plate=bool(counts["plate"])
+        base="star" if star else ("cross" if counts["cross"] else "disc"), round_top=round_top, plate=bool(counts["plate"])
     )
     return b
 
 
 def round_top(rng: np.random.Generator, max_parts: int) -> Builder:
     """A round top on three or four legs; optional radial stretchers meeting at a central hub."""
-    c = _dims(rng, width=(0.7, 1.2), height=(0.5, 0.76), round_top=True)
+    c = table_dims(rng, width=(0.7, 1.2), height=(0.5, 0.76), round_top=True)
     b = Builder()
     n = 3 if rng.random() < 0.5 else 4
     stretch = rng.random() < 0.45
@@ -293,7 +358,7 @@ def round_top(rng: np.random.Generator, max_parts: int) -> Builder:
     lw = max(rng.uniform(0.04, 0.07), 1.3 * c.tmin)
     lr = lw * rng.uniform(0.85, 1.0)
     h = c.H - c.tt
-    leg = leg_shape(style, lr, lw, h, taper=rng.uniform(0.55, 0.8))
+    leg = leg_shape(style, lr, lw, h, taper=rng.uniform(0.55, 0.8), profile=int(rng.integers(0, 3)))
     theta0 = np.pi / 4 if n == 4 else np.pi / 2
     angles = [theta0 + 2 * np.pi * k / n for k in range(n)]
     legs = [
@@ -333,19 +398,24 @@ def round_top(rng: np.random.Generator, max_parts: int) -> Builder:
 
 def panel(rng: np.random.Generator, max_parts: int) -> Builder:
     """Slab-end table: a top on two side panels; optional modesty panel and lower shelf between them."""
-    c = _dims(rng, width=(0.8, 1.6), depth_ratio=(0.45, 0.75))
+    c = table_dims(rng, width=(0.8, 1.6), depth_ratio=(0.45, 0.75))
     b = Builder()
     modesty = rng.random() < 0.5
     shelf = rng.random() < 0.5
     counts = fit_budget(
         3, {"modesty": int(modesty), "shelf": int(shelf)}, [("shelf", 0), ("modesty", 0)], max_parts
     )
-    top, _ = _top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.08, 0.3 * c.D))
+    top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.08, 0.3 * c.D))
     pt = max(rng.uniform(0.03, 0.06), c.tmin)
     pd = c.D * rng.uniform(0.8, 1.0)
     xp = c.W / 2 - rng.uniform(0.0, 0.06) - pt / 2
     h = c.H - c.tt
     slab_end = prim.box((pt, pd, h))
+    if rng.random() < 0.6:
+        m, zb = rng.uniform(0.06, 0.12) * pd / 0.5, rng.uniform(0.1, 0.2) * h
+        holes = [solids.rectangle_ring(-pd / 2 + m, zb, pd / 2 - m, h - rng.uniform(0.1, 0.2) * h)]
+        outline = shapes.arch_end(pd, h, pd * rng.uniform(0.3, 0.6), 0.6 * zb)
+        slab_end = solids.profile(outline, pt, "yz", holes).transformed(None, (0, 0, -h / 2))
     sides = [b.add(slab_end, "side_panel", at=(sx * xp, 0, h / 2), joins=[top]) for sx in (-1, 1)]
     inner = 2 * xp - pt
     mh = rng.uniform(0.2, 0.45) * h
