@@ -143,7 +143,7 @@ def test_hundreds_of_evaluations_keep_memory_flat_and_results_identical(tmp_path
     monkeypatch.setattr(collision, "_MEMORY_SIZE", 64)  # full early (see the module docstring)
     monkeypatch.setattr(shape, "_MEMO_SIZE", 64)
     monkeypatch.setattr(shape, "_MEMO", OrderedDict())
-    monkeypatch.setattr(surface, "_MEMO_SIZE", 64)
+    monkeypatch.setattr(surface, "_MEMO_BYTES", 4 * 2**20)
     monkeypatch.setattr(surface, "_MEMO", OrderedDict())
     monkeypatch.setenv("ASSEMBLY_SIM_CACHE", str(tmp_path / "hulls"))
     monkeypatch.setattr(assess, "_HULL_CACHE", None)  # this test's cache, one scene for the run

@@ -14,7 +14,8 @@ Samples: every mesh vertex (corners are where a part pokes deepest) plus area-we
 points, about one per ``SAMPLE_SPACING**2`` of area (at least ``MIN_SAMPLES``, at most
 ``MAX_SAMPLES``), each carrying the area it stands for and the outward normal of its face. The
 sampling is seeded by the mesh's content, so the same part always gets the same samples.
-Surfaces are memoised per process by a content hash of the mesh, like the collision shapes.
+Surfaces are memoised per process by a content hash of the mesh, like the collision shapes, up to
+256 MiB of them.
 """
 
 from __future__ import annotations
@@ -33,7 +34,9 @@ MAX_SAMPLES = 12000
 # Relative to the mesh's bounding-box diagonal: vertices closer than this are one vertex.
 MERGE_TOLERANCE = 1e-6
 EXACT_WINDING_FACES = 64
-_MEMO_SIZE = 4096
+# The memo is bounded by its bytes, not its entries: a panel's surface holds 50x a leg's samples,
+# so a count bound would hold far more memory on storage units than on chairs.
+_MEMO_BYTES = 256 * 2**20
 
 
 @dataclass(frozen=True)
@@ -197,6 +200,10 @@ _MEMO: OrderedDict[str, PartSurface] = OrderedDict()
 _MEMO_PID = os.getpid()
 
 
+def _nbytes(s: PartSurface) -> int:
+    return sum(a.nbytes for a in (s.vertices, s.faces, s.points, s.normals, s.areas))
+
+
 def part_surface(vertices: np.ndarray, faces: np.ndarray) -> PartSurface:
     """The (memoised) :class:`PartSurface` of a part mesh ``(V (n, 3), F (m, 3))`` (canonical frame)."""
     global _MEMO_PID
@@ -225,6 +232,7 @@ def part_surface(vertices: np.ndarray, faces: np.ndarray) -> PartSurface:
         volume, com = area * 1e-3, np.average(points, axis=0, weights=areas)
     surface = PartSurface(key, v, f, closed, volume, com, area, points, normals, areas, lo, hi)
     _MEMO[key] = surface
-    if len(_MEMO) > _MEMO_SIZE:
-        _MEMO.popitem(last=False)
+    held = sum(_nbytes(s) for s in _MEMO.values())
+    while held > _MEMO_BYTES and len(_MEMO) > 1:
+        held -= _nbytes(_MEMO.popitem(last=False)[1])
     return surface
