@@ -99,8 +99,11 @@ class PartSurface:
         return np.sqrt(np.maximum(d2, 0.0)), np.asarray(face, dtype=np.int64)
 
     def face_normals(self) -> np.ndarray:
-        """``(F, 3)`` unit outward face normals."""
-        return _unit_normals(self.vertices, self.faces)
+        """``(F, 3)`` unit outward face normals (computed once)."""
+        cached = self.__dict__.get("_face_normals")
+        if cached is None:
+            cached = self.__dict__["_face_normals"] = _unit_normals(self.vertices, self.faces)
+        return cached
 
 
 def mesh_key(vertices: np.ndarray, faces: np.ndarray) -> str:
