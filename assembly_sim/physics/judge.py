@@ -14,8 +14,8 @@ What it does, in order (DESIGN "Physics validation"):
 4. the contact graph: connected, rooted;
 5. jointed stability by static equilibrium (:mod:`~assembly_sim.physics.statics`): joints of
    limited strength, gravity and the service load;
-6. welded stability, the same equilibrium with every contact a joint of unlimited strength and
-   gravity only (each welded component is one rigid body: exact, and no simulation needed);
+6. welded stability: every contact a rigid joint, gravity only, so each welded component is one
+   rigid body, standing when its centre of mass lies over its footprint (exact, no simulation);
    a new interpenetration is no joint: it is neither welded nor holds in the jointed mode;
 7. free settling in PyBullet on the collision hulls (loose parts, when that mode is asked for);
 8. ``plausible``: no new interpenetrating pair, connected, rooted, jointed-stable.
@@ -26,7 +26,6 @@ The surfaces come from the parts' own meshes (memoised per process), the hulls f
 
 from __future__ import annotations
 
-import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -204,7 +203,7 @@ class Judge:
     def _statics(
         self, v: Verdict, surfaces: list[PartSurface], poses: np.ndarray, query: SurfaceQuery, idx: list[int]
     ) -> None:
-        """Jointed and welded stability: static equilibrium of the parts (an LP each)."""
+        """Jointed stability (an LP) and welded stability (centres of mass over footprints)."""
         cfg = self.config
         n = len(surfaces)
         masses, coms = np.zeros(n), np.zeros((n, 3))
@@ -230,15 +229,13 @@ class Judge:
             v.joint_utilisation = res.utilisation
             v.unsupported_parts = res.unsupported
         if "welded" in cfg.modes:
-            # Every contact rigid: each contact point is a joint of unlimited strength, so each
-            # welded component is one rigid body and the question is whether it stands.
-            rigid = {pair: dataclasses.replace(c, joint_points=c.support_points,
-                                               joint_areas=np.ones(len(c.support_points)))
-                     for pair, c in contacts.items()}
-            res = static_equilibrium(masses, coms, np.zeros(n), coms, rigid, query.ground, idx,
-                                     cfg.friction, np.inf)
-            v.welded_stable = res.stable
-            v.welded_components = components(idx, sorted(rigid))
+            # Every contact rigid: each welded component is one rigid body on a flat floor under
+            # gravity, which stands exactly when its centre of mass lies over its footprint.
+            v.welded_components = components(idx, sorted(contacts))
+            v.welded_stable = all(
+                _stands(masses[c], coms[c], [query.ground[i].support_points for i in c if i in query.ground])
+                for c in v.welded_components
+            )
 
     def _settle(self, v: Verdict, hulls: list[list[Hull]], poses: np.ndarray, idx: list[int]) -> None:
         from assembly_sim.physics.stability import lower_to_ground, settle
@@ -262,6 +259,22 @@ class Judge:
             v.final_poses_free = free.final_poses.tolist()
             v.settle_steps_free = free.steps
             v.free_truncated = bool(not cfg.settle_to_end and not free.stable)
+
+
+def _stands(masses: np.ndarray, coms: np.ndarray, footprint: list[np.ndarray]) -> bool:
+    """Whether a rigid body of parts (``masses`` ``(k,)``, ``coms`` ``(k, 3)``) resting on the floor
+    at the points ``footprint`` has its centre of mass strictly over their convex hull."""
+    if not footprint:
+        return False
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.concatenate(footprint)[:, :2]
+    com = (masses[:, None] * coms).sum(axis=0)[:2] / max(float(masses.sum()), 1e-30)
+    try:
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):  # a point or a line: no area to stand on
+        return False
+    return bool(np.all(hull.equations[:, :2] @ com + hull.equations[:, 2] < -1e-9))
 
 
 def _pairs(pairs: list) -> set[tuple[int, int]]:

@@ -123,11 +123,13 @@ def _joint_points(points: np.ndarray, areas: np.ndarray, k: int) -> tuple[np.nda
 
 @dataclass
 class _Side:
-    """Samples of part ``a`` seen from part ``b`` (in ``b``'s canonical frame)."""
+    """The samples of part ``a`` near part ``b`` (inside ``b``'s box grown by the contact distance)."""
 
-    dist: np.ndarray  # (S,) distance to b's surface (inf outside b's grown box)
-    inside: np.ndarray  # (S,) bool
-    parallel: np.ndarray  # (S,) bool: the sample's face is parallel to b's surface at the nearest point
+    world: np.ndarray  # (S, 3) world positions
+    areas: np.ndarray  # (S,) area each stands for
+    dist: np.ndarray  # (S,) distance to b's surface
+    inside: np.ndarray  # (S,) bool: inside b
+    parallel: np.ndarray  # (S,) bool: within the distance, its face parallel to b's surface there
     push: np.ndarray  # (S, 3) world direction in which b pushes a at the sample
 
 
@@ -135,28 +137,20 @@ def _side(
     sa: PartSurface, ra: np.ndarray, ta: np.ndarray,
     sb: PartSurface, rb: np.ndarray, tb: np.ndarray, grow: float,
 ) -> _Side:
-    world = sa.points @ ra.T + ta
-    local = (world - tb) @ rb  # into b's canonical frame
-    n = len(local)
-    dist = np.full(n, np.inf)
-    inside = np.zeros(n, dtype=bool)
-    parallel = np.zeros(n, dtype=bool)
-    push = np.zeros((n, 3))
-    near = np.all((local >= sb.lo - grow) & (local <= sb.hi + grow), axis=1)
-    if near.any():
-        q = local[near]
-        d, face = sb.distances(q)
-        dist[near] = d
-        close = d <= grow
-        inside[near] = sb.inside(q) & (d > FLUSH_DISTANCE)
-        nb = sb.face_normals()[face] @ rb.T  # world normals of b at the nearest points
-        na = sa.normals[near] @ ra.T
-        parallel[near] = close & (np.abs(np.einsum("ij,ij->i", na, nb)) >= _COS)
-        # b pushes a away from itself: b's face normal, signed towards a's side of the face.
-        centre_a = ra @ (0.5 * (sa.lo + sa.hi)) + ta
-        sign = np.sign(np.einsum("ij,ij->i", centre_a - world[near], nb))
-        push[near] = nb * np.where(sign == 0, 1.0, sign)[:, None]
-    return _Side(dist, inside, parallel, push)
+    local = sa.points @ (rb.T @ ra).T + rb.T @ (ta - tb)  # a's samples in b's canonical frame
+    near = np.flatnonzero(np.all((local >= sb.lo - grow) & (local <= sb.hi + grow), axis=1))
+    q = local[near]
+    world = q @ rb.T + tb
+    d, face = sb.distances(q)
+    inside = sb.inside(q) & (d > FLUSH_DISTANCE) if len(q) else np.zeros(0, dtype=bool)
+    nb = sb.face_normals()[face] @ rb.T  # world normals of b at the nearest points
+    na = sa.normals[near] @ ra.T
+    parallel = (d <= grow) & (np.abs(np.einsum("ij,ij->i", na, nb)) >= _COS)
+    # b pushes a away from itself: b's face normal, signed towards a's side of the face.
+    centre_a = ra @ (0.5 * (sa.lo + sa.hi)) + ta
+    sign = np.sign(np.einsum("ij,ij->i", centre_a - world, nb))
+    push = nb * np.where(sign == 0, 1.0, sign)[:, None]
+    return _Side(world, sa.areas[near], d, inside, parallel, push)
 
 
 def _overlap_volume(
@@ -215,26 +209,23 @@ def pair_geometry(
         geom.overlap_fraction = min(1.0, volume / min(si.volume, sj.volume))
     # Joined surface: face on face, or reaching into the other part (a dowel in its hole, a
     # tenon in its mortise: the overlap a real joint has).
-    # Joined surface: face on face, or reaching into the other part (a dowel in its hole, a
-    # tenon in its mortise: the overlap a real joint has).
     face_a = a.parallel | a.inside
     face_b = b.parallel | b.inside
-    area_a, area_b = float(si.areas[face_a].sum()), float(sj.areas[face_b].sum())
+    area_a, area_b = float(a.areas[face_a].sum()), float(b.areas[face_b].sum())
     geom.contact_area = min(area_a, area_b)
     # Support: every sample in contact can be pushed on, in the direction of the other surface's
     # normal; b's samples push i the other way. Spread over each side separately, so a rim
     # resting on a face (an open tube's end) keeps the pushes of both sides.
     k = CONTACT_POINTS_PER_PATCH
-    world_a, world_b = si.points @ ri.T + ti, sj.points @ rj.T + tj
     close_a, close_b = np.flatnonzero(a.dist <= contact_distance), np.flatnonzero(b.dist <= contact_distance)
-    pick_a, pick_b = close_a[_spread(world_a[close_a], k)], close_b[_spread(world_b[close_b], k)]
+    pick_a, pick_b = close_a[_spread(a.world[close_a], k)], close_b[_spread(b.world[close_b], k)]
     joint_pts, joint_areas = np.zeros((0, 3)), np.zeros(0)
     if geom.contact_area > 0.0:
-        pts = np.concatenate([world_a[face_a], world_b[face_b]])
-        areas = np.concatenate([si.areas[face_a], sj.areas[face_b]])
+        pts = np.concatenate([a.world[face_a], b.world[face_b]])
+        areas = np.concatenate([a.areas[face_a], b.areas[face_b]])
         joint_pts, joint_areas = _joint_points(pts, areas * geom.contact_area / max(areas.sum(), 1e-30), k)
     geom.patch_i = ContactPatch(
-        np.concatenate([world_a[pick_a], world_b[pick_b]]),
+        np.concatenate([a.world[pick_a], b.world[pick_b]]),
         np.concatenate([a.push[pick_a], -b.push[pick_b]]),
         joint_pts, joint_areas,
     )
