@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from assembly_sim.geometry import primitives as prim
+from assembly_sim.geometry import solids
 from tests.common import assert_close
 
 
@@ -161,3 +162,89 @@ def test_transformed_moves_rigidly_and_shares_faces():
     d1 = np.linalg.norm(moved.vertices[:, None] - moved.vertices[None], axis=-1)
     assert_close(d0, d1, atol=1e-12)
     assert _tm(moved).volume == pytest.approx(_tm(m).volume)
+
+
+# --------------------------------------------------------------------------- concave solids
+
+
+def _closed(m: prim.Mesh) -> trimesh.Trimesh:
+    t = _tm(m)
+    assert t.is_watertight and t.is_winding_consistent and t.volume > 0
+    assert m.vertices.dtype == np.float64 and m.faces.dtype == np.int64
+    return t
+
+
+def test_extrude_with_holes_is_closed_and_has_the_right_volume():
+    outer = solids.rectangle_ring(-0.2, 0.0, 0.2, 0.5)
+    holes = [solids.rectangle_ring(-0.15, 0.05, 0.15, 0.2), prim.circle(0.05, 16, center=(0.0, 0.35))]
+    area = 0.4 * 0.5 - 0.3 * 0.15 - abs(solids.signed_area(holes[1]))
+    for rings in (holes, [h[::-1] for h in holes]):  # orientation does not matter
+        t = _closed(solids.extrude(outer[::-1], rings, -0.01, 0.02))
+        assert t.volume == pytest.approx(area * 0.03, rel=1e-12)
+    # A concave outline (an L) without holes.
+    ell = np.array([[0, 0], [1, 0], [1, 0.2], [0.2, 0.2], [0.2, 1], [0, 1.0]])
+    assert _closed(solids.extrude(ell, (), 0, 0.1)).volume == pytest.approx(0.36 * 0.1, rel=1e-12)
+
+
+@pytest.mark.parametrize("plane,axis", [("xy", 2), ("xz", 1), ("yz", 0)])
+def test_profile_is_drawn_in_its_plane(plane, axis):
+    m = solids.profile(solids.rectangle_ring(0.0, 0.0, 0.3, 0.5), 0.04, plane, offset=0.7)
+    _closed(m)
+    lo, hi = m.bounds
+    assert_close(0.5 * (lo[axis] + hi[axis]), 0.7, atol=1e-12)
+    assert hi[axis] - lo[axis] == pytest.approx(0.04)
+    in_plane = [k for k in range(3) if k != axis]
+    assert_close(hi[in_plane] - lo[in_plane], [0.3, 0.5], atol=1e-12)
+    assert_close(lo[in_plane], [0.0, 0.0], atol=1e-12)
+
+
+def test_sweep_of_a_straight_path_is_a_box_and_bends_keep_the_width():
+    straight = solids.sweep(np.array([[0.0, 0.0], [0.0, 0.6]]), prim.rectangle(0.04, 0.03), "yz")
+    t = _closed(straight)
+    assert t.volume == pytest.approx(0.04 * 0.03 * 0.6, rel=1e-12)
+    path = solids.fillet(np.array([[-0.2, 0.0], [-0.2, 0.4], [0.2, 0.4], [0.2, 0.0]]), 0.06, 6)
+    u = solids.sweep(path, prim.rectangle(0.03, 0.02), "yz")
+    t = _closed(u)
+    # The centre line's length times the section (Pappus holds for the mitred bends within 1 %).
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    assert t.volume == pytest.approx(length * 0.03 * 0.02, rel=0.01)
+    lo, hi = u.bounds
+    assert_close([lo[1], hi[1], hi[2], lo[2]], [-0.215, 0.215, 0.415, 0.0], atol=1e-12)
+    # The straight stretches keep flat faces: the legs' outer faces lie on y = +-0.215.
+    assert np.sum(np.isclose(u.vertices[:, 1], -0.215)) >= 4
+    with pytest.raises(ValueError, match="sharply"):
+        solids.sweep(np.array([[0.0, 0.0], [0.0, 1.0], [0.01, 0.0]]), prim.rectangle(0.03, 0.02), "yz")
+
+
+def test_fillet_rounds_corners_with_the_given_radius():
+    pts = solids.fillet(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.2, 8)
+    arc = pts[1:-1]
+    assert_close(np.linalg.norm(arc - [0.8, 0.2], axis=1), np.full(len(arc), 0.2), atol=1e-12)
+    assert_close(arc[0], [0.8, 0.0], atol=1e-12)
+    assert_close(arc[-1], [1.0, 0.2], atol=1e-12)
+
+
+def test_booleans_and_open_box():
+    a, b = prim.box((0.4, 0.4, 0.4)), prim.box((0.2, 0.2, 0.6))
+    assert _closed(solids.union(a, b)).volume == pytest.approx(0.4**3 + 0.2 * 0.2 * 0.2, rel=1e-9)
+    assert _closed(solids.difference(a, b)).volume == pytest.approx(0.4**3 - 0.2 * 0.2 * 0.4, rel=1e-9)
+    box = solids.open_box((0.4, 0.3, 0.15), 0.01, 0.02)
+    t = _closed(box)
+    assert t.volume == pytest.approx(0.4 * 0.3 * 0.15 - 0.38 * 0.28 * 0.13, rel=1e-9)
+    assert_close(box.bounds, [[-0.2, -0.15, -0.075], [0.2, 0.15, 0.075]], atol=1e-12)
+    assert solids.convexity(box) < 0.5 and solids.convexity(a) == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        solids.open_box((0.1, 0.1, 0.1), 0.06)
+    with pytest.raises(ValueError):
+        solids.difference(a, prim.box((1.0, 1.0, 1.0)))
+
+
+def test_bad_polygons_are_rejected():
+    with pytest.raises(ValueError):
+        solids.extrude(np.array([[0.0, 0.0], [1.0, 0.0]]))
+    with pytest.raises(ValueError):
+        solids.extrude(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]))
+    with pytest.raises(ValueError):
+        solids.extrude(solids.rectangle_ring(0, 0, 1, 1), z0=1.0, z1=1.0)
+    with pytest.raises(ValueError):
+        solids.profile(solids.rectangle_ring(0, 0, 1, 1), 0.1, "zz")

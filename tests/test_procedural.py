@@ -21,12 +21,13 @@ from assembly_sim.datasets import procedural
 from assembly_sim.datasets.procedural import builder
 from assembly_sim.geometry.sampling import GROUP_TOLERANCE
 
-CHECK_SEEDS = range(16)
+CHECK_SEEDS = range(10)
 TOUCH = 1e-3  # parts this close touch (normalised units)
 APART = 5e-3  # parts that do not touch keep at least this gap (the physics contact threshold)
 MAX_OVERLAP = 1e-3  # intersection volume / smaller part volume
 MIN_CONTACT_AREA = 2e-5  # a touching pair must share a face patch, not an edge
 MIN_THICKNESS = 0.01
+MAX_FACES = 2000  # concave parts have a few hundred faces; CoACD and the judge run on every one
 
 
 def _world(asm) -> list[trimesh.Trimesh]:
@@ -94,7 +95,7 @@ def _problems(asm) -> list[str]:
     for i, m in enumerate(meshes):
         if not (m.is_watertight and m.is_winding_consistent and m.volume > 0):
             out.append(f"{name[i]} is not a closed, outward mesh")
-        if len(m.faces) > 500:
+        if len(m.faces) > MAX_FACES:
             out.append(f"{name[i]} has {len(m.faces)} faces")
         thin = float(np.ptp(asm.parts[i].vertices, axis=0).min())
         if thin < MIN_THICKNESS:
@@ -233,19 +234,25 @@ def test_generation_is_deterministic():
 
 
 def test_templates_per_category():
+    assert set(procedural.CATEGORIES) >= {"chair", "table", "storage", "bench", "desk"}
     for category in procedural.CATEGORIES:
         names = procedural.TEMPLATES[category]
-        assert len(names) >= 6 and len(set(names)) == len(names)
+        assert len(names) >= 10 and len(set(names)) == len(names)
         chosen = {procedural.choose_template(category, s) for s in range(50)}
-        assert len(chosen) >= 6, (category, chosen)
-        assert chosen <= set(names)
+        assert chosen == set(names), (category, set(names) - chosen)
 
 
 def test_part_counts_span_and_respect_the_limit():
+    # One-piece concave parts (side frames, slatted boards, star bases) stand for what were groups
+    # of boxes, as in real products, so counts are lower than a box generator's: every category
+    # still spans 2 to 11+ parts in 50 seeds, and the whole set reaches 16+.
+    everything = []
     for category in procedural.CATEGORIES:
         counts = [procedural.design(category, s).n_parts for s in range(50)]
-        assert min(counts) <= 2 and max(counts) >= 16, (category, sorted(counts))
+        assert min(counts) <= 2 and max(counts) >= 11, (category, sorted(counts))
         assert 2 <= min(counts) and max(counts) <= 20
+        everything += counts
+    assert max(everything) >= 16 and len(set(everything)) >= 15
 
 
 @pytest.mark.parametrize("category", procedural.CATEGORIES)

@@ -52,9 +52,7 @@ def signed_area(ring: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
-def extrude(
-    outline: np.ndarray, holes: Sequence[np.ndarray] = (), z0: float = 0.0, z1: float = 1.0
-) -> Mesh:
+def extrude(outline: np.ndarray, holes: Sequence[np.ndarray] = (), z0: float = 0.0, z1: float = 1.0) -> Mesh:
     """A prism: the polygon ``outline`` ``(K, 2)`` less ``holes`` (each ``(K_h, 2)``), from ``z0`` to ``z1``.
 
     The polygons must be simple, the holes inside the outline and apart from it and from each
@@ -68,7 +66,9 @@ def extrude(
     tri = np.asarray(manifold3d.triangulate(rings), dtype=np.int64)
     if len(tri) != n - 2 + 2 * len(holes):
         raise ValueError("the outline and holes do not form a valid polygon with holes")
-    vertices = np.concatenate([np.column_stack([pts, np.full(n, z0)]), np.column_stack([pts, np.full(n, z1)])])
+    vertices = np.concatenate(
+        [np.column_stack([pts, np.full(n, z0)]), np.column_stack([pts, np.full(n, z1)])]
+    )
     walls = []
     start = 0
     for r in rings:
@@ -189,7 +189,9 @@ def union(*meshes: Mesh) -> Mesh:
     """The union of closed meshes as one closed mesh (they should overlap, not merely touch)."""
     if not meshes:
         raise ValueError("union of nothing")
-    return _from_manifold(manifold3d.Manifold.batch_boolean([_to_manifold(m) for m in meshes], manifold3d.OpType.Add))
+    return _from_manifold(
+        manifold3d.Manifold.batch_boolean([_to_manifold(m) for m in meshes], manifold3d.OpType.Add)
+    )
 
 
 def difference(mesh: Mesh, *cutters: Mesh) -> Mesh:

@@ -30,6 +30,7 @@ from assembly_sim.datasets.procedural import (
     desks,
     desks_more,
     storage,
+    storage_more,
     tables,
     tables_more,
 )
@@ -41,7 +42,7 @@ CATEGORIES: tuple[str, ...] = ("chair", "table", "storage", "bench", "desk")
 _REGISTRY: dict[str, dict[str, Template]] = {
     "chair": {**chairs.TEMPLATES, **chairs_bases.TEMPLATES, **chairs_frames.TEMPLATES},
     "table": {**tables.TEMPLATES, **tables_more.TEMPLATES},
-    "storage": storage.TEMPLATES,
+    "storage": {**storage.TEMPLATES, **storage_more.TEMPLATES},
     "bench": {**benches.TEMPLATES, **benches_more.TEMPLATES},
     "desk": {**desks.TEMPLATES, **desks_more.TEMPLATES},
 }

@@ -52,8 +52,16 @@ def slat_layout(rng: np.random.Generator, c: Bench, depth: float, n: int) -> tup
 
 
 def add_slats(
-    b: Builder, length: float, depth: float, n: int, gap: float, thickness: float, top: float,
-    joins: list[int], label: str = "slat", y0: float = 0.0,
+    b: Builder,
+    length: float,
+    depth: float,
+    n: int,
+    gap: float,
+    thickness: float,
+    top: float,
+    joins: list[int],
+    label: str = "slat",
+    y0: float = 0.0,
 ) -> list[int]:
     """``n`` separate slats ``length`` long filling ``depth`` (centred on ``y0``), tops at ``top``."""
     w = (depth - (n - 1) * gap) / n
@@ -80,7 +88,7 @@ def slatted(rng: np.random.Generator, max_parts: int) -> Builder:
     lower = rng.random() < 0.75
     stretch = lower and rng.random() < 0.8
     st = max(rng.uniform(0.018, 0.028), c.tmin)
-    n, w, gap = slat_layout(rng, c, c.D, int(rng.integers(3, 8)))
+    n, w, gap = slat_layout(rng, c, c.D, int(rng.integers(3, 10)))
     if max_parts < 3:
         raise DoesNotFit(f"a slatted bench needs 3 parts, max_parts={max_parts}")
     if separate:
@@ -107,13 +115,18 @@ def slatted(rng: np.random.Generator, max_parts: int) -> Builder:
         bw = max(rng.uniform(0.025, 0.04), c.tmin)
         xb = xf - ft / 2 - bw / 2
         battens = [-xb, xb] + ([0.0] if c.L > 1.25 else [])
-        seat = shapes.slatted_board(c.L, c.D, n, gap, st, battens, bw, rh * rng.uniform(0.6, 0.95),
-                                    fd - 2 * rng.uniform(0.0, 0.01))
+        seat = shapes.slatted_board(
+            c.L, c.D, n, gap, st, battens, bw, rh * rng.uniform(0.6, 0.95), fd - 2 * rng.uniform(0.0, 0.01)
+        )
         b.add(seat, "seat", at=(0, 0, c.H), joins=frames)
     if stretch:
         sd = max(rng.uniform(0.02, 0.04), c.tmin)
-        b.add(prim.box((2 * xf - ft, sd, lh * rng.uniform(0.6, 1.0))), "stretcher", at=(0, 0, z1 + lh / 2),
-              joins=frames)
+        b.add(
+            prim.box((2 * xf - ft, sd, lh * rng.uniform(0.6, 1.0))),
+            "stretcher",
+            at=(0, 0, z1 + lh / 2),
+            joins=frames,
+        )
     b.params.update(seat="slats" if separate else "board", slats=n, lower_rail=lower, stretcher=stretch)
     return b
 
@@ -127,7 +140,9 @@ def tube(rng: np.random.Generator, max_parts: int) -> Builder:
     r = tw / 2 + tw * rng.uniform(0.6, 1.6)
     st = max(rng.uniform(0.02, 0.035), c.tmin)
     style = str(rng.choice(["slats", "board", "slatted"], p=[0.45, 0.25, 0.3]))
-    n, w, gap = slat_layout(rng, c, c.D, int(rng.integers(2, 6)) if style == "slats" else int(rng.integers(4, 8)))
+    n, w, gap = slat_layout(
+        rng, c, c.D, int(rng.integers(2, 6)) if style == "slats" else int(rng.integers(4, 8))
+    )
     n_stretch = int(rng.choice([0, 2], p=[0.3, 0.7]))
     shelf = n_stretch == 2 and rng.random() < 0.5
     while 2 + (n if style == "slats" else 1) + n_stretch + shelf > max_parts:
@@ -170,8 +185,12 @@ def tube(rng: np.random.Generator, max_parts: int) -> Builder:
         bars = [b.add(bar, "stretcher", at=(0, sy * u, zs), joins=frames) for sy in (-1, 1)]
         if shelf:
             sg = max(rng.uniform(0.01, 0.03), c.clear)
-            b.add(prim.box((2 * xf - tw - 2 * sg, 2 * u, max(st * 0.8, c.tmin))), "shelf",
-                  at=(0, 0, zs + sh / 2 + max(st * 0.8, c.tmin) / 2), joins=bars)
+            b.add(
+                prim.box((2 * xf - tw - 2 * sg, 2 * u, max(st * 0.8, c.tmin))),
+                "shelf",
+                at=(0, 0, zs + sh / 2 + max(st * 0.8, c.tmin) / 2),
+                joins=bars,
+            )
     b.params.update(seat=style, slats=n if style != "board" else 0, stretchers=n_stretch, shelf=shelf)
     return b
 
@@ -223,8 +242,12 @@ def garden(rng: np.random.Generator, max_parts: int) -> Builder:
     outline, holes = shapes.ladder(-inner / 2, inner / 2, bs, (hb, hb), slats, v0=lo)
     b.add(solids.profile(outline, bt, "xz", holes), "back", at=(0, yb + bt / 2, 0), joins=frames)
     if stretch:
-        b.add(prim.box((inner, max(rng.uniform(0.02, 0.04), c.tmin), lh * rng.uniform(0.6, 1.0))), "stretcher",
-              at=(0, 0, z1 + lh / 2), joins=frames)
+        b.add(
+            prim.box((inner, max(rng.uniform(0.02, 0.04), c.tmin), lh * rng.uniform(0.6, 1.0))),
+            "stretcher",
+            at=(0, 0, z1 + lh / 2),
+            joins=frames,
+        )
     b.params.update(seat_slats=n, back_slats=k, stretcher=stretch)
     return b
 
@@ -252,12 +275,17 @@ def shoe(rng: np.random.Generator, max_parts: int) -> Builder:
     xf = c.L / 2 - ft / 2
     frames = side_frames(b, frame(c.D, s, hf, rails, ft), xf)
     inner = 2 * (xf - ft / 2)
-    b.add(slab(c.L + 2 * rng.uniform(0.0, 0.03), c.D, st, rng.uniform(0.0, 0.015)), "seat",
-          at=(0, 0, c.H - st / 2), joins=frames)
+    b.add(
+        slab(c.L + 2 * rng.uniform(0.0, 0.03), c.D, st, rng.uniform(0.0, 0.015)),
+        "seat",
+        at=(0, 0, c.H - st / 2),
+        joins=frames,
+    )
     n, _, gap = slat_layout(rng, c, c.D, int(rng.integers(3, 6)))
     bw = max(rng.uniform(0.025, 0.04), c.tmin)
-    shelf = shapes.slatted_board(inner, c.D, n, gap, sh, [-(inner / 2 - bw / 2), inner / 2 - bw / 2], bw, bh,
-                                 c.D - 2 * s)
+    shelf = shapes.slatted_board(
+        inner, c.D, n, gap, sh, [-(inner / 2 - bw / 2), inner / 2 - bw / 2], bw, bh, c.D - 2 * s
+    )
     for zt in shelf_tops:
         b.add(shelf, "shelf", at=(0, 0, zt), joins=frames)
     b.params.update(shelves=k, shelf_slats=n)
@@ -290,8 +318,12 @@ def storage_bench(rng: np.random.Generator, max_parts: int) -> Builder:
     lid = b.add(prim.box((c.L + 2 * ol, c.D + 2 * ol, lt)), "lid", at=(0, 0, hf + hbx + lt / 2), joins=[body])
     if cushion:
         m = rng.uniform(0.0, 0.04)
-        b.add(slab(c.L - 2 * m, c.D - 2 * m, ch, rng.uniform(0.01, 0.03)), "cushion",
-              at=(0, 0, c.H - ch / 2), joins=[lid])
+        b.add(
+            slab(c.L - 2 * m, c.D - 2 * m, ch, rng.uniform(0.01, 0.03)),
+            "cushion",
+            at=(0, 0, c.H - ch / 2),
+            joins=[lid],
+        )
     if feet:
         fw = max(rng.uniform(0.04, 0.07), c.tmin)
         shape = prim.box((fw, fw, hf)) if rng.random() < 0.5 else prim.cone_frustum(0.35 * fw, fw / 2, hf, 16)
@@ -309,8 +341,10 @@ def storage_bench(rng: np.random.Generator, max_parts: int) -> Builder:
     return b
 
 
-def frame(depth: float, stile: float, top: float, rails: list, thickness: float, plane: str = "yz") -> prim.Mesh:
-    """A flat frame ``depth`` wide of two stiles and ``rails`` (see :func:`shapes.ladder`), centred on u = 0."""
+def frame(
+    depth: float, stile: float, top: float, rails: list, thickness: float, plane: str = "yz"
+) -> prim.Mesh:
+    """A flat frame ``depth`` wide of two stiles and ``rails`` (:func:`shapes.ladder`), centred on u = 0."""
     outline, holes = shapes.ladder(-depth / 2, depth / 2, stile, (top, top), rails)
     return solids.profile(outline, thickness, plane, holes)
 

@@ -45,7 +45,7 @@ def slab_ends(rng: np.random.Generator, max_parts: int) -> Builder:
         at = max(rng.uniform(0.018, 0.025), c.tmin)
         ya = ed / 2 - rng.uniform(0.0, 0.03) - at / 2
         apron = prim.box((inner, at, ah))
-        for sy in (-1, 1)[2 - n_ap:]:
+        for sy in (-1, 1)[2 - n_ap :]:
             b.add(apron, "apron", at=(0, sy * ya, he - ah / 2), joins=[*ends, seat])
     lo, hi = rise + 0.03, he - ah - 0.06
     if shelf and hi > lo:
@@ -82,25 +82,35 @@ def legged(rng: np.random.Generator, max_parts: int) -> Builder:
         outline = solids.rectangle_ring(-lr / 2, -dr / 2, lr / 2, dr / 2)
         hole = solids.rectangle_ring(-lr / 2 + rw, -dr / 2 + rw, lr / 2 - rw, dr / 2 - rw)
         z_ring = c.H - st - ah
-        frame = b.add(solids.profile(outline, ah, "xy", [hole]), "apron_frame", at=(0, 0, z_ring + ah / 2),
-                      joins=[top])
+        frame = b.add(
+            solids.profile(outline, ah, "xy", [hole]), "apron_frame", at=(0, 0, z_ring + ah / 2), joins=[top]
+        )
         h = z_ring
         x, y = lr / 2 - rw / 2, dr / 2 - rw / 2
-        shape = (shapes.turned_leg(lw / 2, h, int(rng.integers(0, 3))) if style == "turned"
-                 else leg_shape(style, lw, lw, h, taper=rng.uniform(0.6, 0.8)))
+        shape = (
+            shapes.turned_leg(lw / 2, h, int(rng.integers(0, 3)))
+            if style == "turned"
+            else leg_shape(style, lw, lw, h, taper=rng.uniform(0.6, 0.8))
+        )
         legs = four(b, shape, "leg", x, y, h / 2, [frame])
     else:
         h = c.H - st
         at = max(rng.uniform(0.018, 0.025), c.tmin)
         x, y = c.L / 2 - ov - lw / 2, c.D / 2 - ov - lw / 2
         straight = ah + rng.uniform(0.01, 0.03)
-        legs = four(b, leg_shape(style, lw, lw, h, rng.uniform(0.6, 0.8), straight), "leg", x, y, h / 2, [top])
+        legs = four(
+            b, leg_shape(style, lw, lw, h, rng.uniform(0.6, 0.8), straight), "leg", x, y, h / 2, [top]
+        )
         z = h - ah / 2
         yo, xo = y + lw / 2 - at / 2, x + lw / 2 - at / 2
         fl, fr, bl, br = legs
         across, along = prim.box((2 * x - lw, at, ah)), prim.box((at, 2 * y - lw, ah))
-        for shape, at_, joins in ((across, (0, -yo, z), [fl, fr]), (across, (0, yo, z), [bl, br]),
-                                  (along, (-xo, 0, z), [fl, bl]), (along, (xo, 0, z), [fr, br])):
+        for shape, at_, joins in (
+            (across, (0, -yo, z), [fl, fr]),
+            (across, (0, yo, z), [bl, br]),
+            (along, (-xo, 0, z), [fl, bl]),
+            (along, (xo, 0, z), [fr, br]),
+        ):
             b.add(shape, "apron", at=at_, joins=[*joins, top])
     if lower:
         sw = max(lw * rng.uniform(0.5, 0.8), c.tmin)
@@ -108,8 +118,10 @@ def legged(rng: np.random.Generator, max_parts: int) -> Builder:
         zs = rng.uniform(0.1, 0.2)
         fl, fr, bl, br = legs
         rail = prim.box((sw, 2 * y - lw, sh))
-        rails = [b.add(rail, "stretcher", at=(sx * x, 0, zs), joins=[f, r])
-                 for sx, f, r in ((-1, fl, bl), (1, fr, br))]
+        rails = [
+            b.add(rail, "stretcher", at=(sx * x, 0, zs), joins=[f, r])
+            for sx, f, r in ((-1, fl, bl), (1, fr, br))
+        ]
         g = max(rng.uniform(0.01, 0.02), c.clear)
         depth = 2 * y - lw - 2 * g
         n, _, gap = slat_layout(rng, c, depth, int(rng.integers(3, 6)))
@@ -128,9 +140,9 @@ def cubby(rng: np.random.Generator, max_parts: int) -> Builder:
     c = dims(rng, length=(0.8, 1.4), depth=(0.32, 0.45), height=(0.42, 0.5))
     b = Builder()
     t = max(rng.uniform(0.016, 0.025), c.tmin)
-    nd = int(rng.integers(1, 4))
+    nd = int(rng.integers(1, 5))
     back, cushion = rng.random() < 0.4, rng.random() < 0.3
-    n_bins = int(rng.integers(1, nd + 2))
+    n_bins = int(rng.integers(max(1, nd - 1), nd + 2))
     while 4 + nd + n_bins + back + cushion > max_parts:
         if cushion:
             cushion = False
@@ -160,8 +172,11 @@ def cubby(rng: np.random.Generator, max_parts: int) -> Builder:
     top = b.add(prim.box((c.L, body_d, t)), "top", at=(0, yc, H - t / 2), joins=walls)
     g = max(rng.uniform(0.01, 0.025), c.clear)
     hb = (H - 2 * t) * rng.uniform(0.55, 0.85)
-    bin_shape = solids.open_box((cw - 2 * g, body_d - 2 * g, hb), max(rng.uniform(0.006, 0.01), c.tmin / 2),
-                                max(rng.uniform(0.006, 0.01), c.tmin))
+    bin_shape = solids.open_box(
+        (cw - 2 * g, body_d - 2 * g, hb),
+        max(rng.uniform(0.006, 0.01), c.tmin / 2),
+        max(rng.uniform(0.006, 0.01), c.tmin),
+    )
     slots = sorted(rng.choice(nd + 1, size=n_bins, replace=False).tolist())
     for j in slots:
         x = -c.L / 2 + t + j * (cw + t) + cw / 2
@@ -171,8 +186,12 @@ def cubby(rng: np.random.Generator, max_parts: int) -> Builder:
         b.join_flush(bk, [*sides, bottom, top, *walls[1:-1]])
     if cushion:
         m = rng.uniform(0.0, 0.03)
-        b.add(slab(c.L - 2 * m, body_d - 2 * m, ch, rng.uniform(0.01, 0.03)), "cushion",
-              at=(0, yc, c.H - ch / 2), joins=[top])
+        b.add(
+            slab(c.L - 2 * m, body_d - 2 * m, ch, rng.uniform(0.01, 0.03)),
+            "cushion",
+            at=(0, yc, c.H - ch / 2),
+            joins=[top],
+        )
     b.params.update(dividers=nd, bins=n_bins, back=back, cushion=cushion)
     return b
 
@@ -248,11 +267,11 @@ def park(rng: np.random.Generator, max_parts: int) -> Builder:
     same = rng.random() < 0.5 and st <= 0.6 * s
     bt = st if same else bt
     y_lo, y_hi = -fd / 2 + s + g, fd / 2 - s - bt - g
-    n_seat, w, gap = slat_layout(rng, c, y_hi - y_lo, min(int(rng.integers(3, 8)), max_parts - 3))
+    n_seat, w, gap = slat_layout(rng, c, y_hi - y_lo, min(int(rng.integers(4, 10)), max_parts - 3))
     kh = w if same else max(rng.uniform(0.05, 0.09), c.tmin)
     bg = max(rng.uniform(0.015, 0.04), c.clear)
     bands, z_top, z0 = [], hb, c.H + rng.uniform(0.05, 0.09)
-    while z_top - kh >= z0 and len(bands) < 5:
+    while z_top - kh >= z0 and len(bands) < 6:
         lo = z_top - kh
         if lo < ha + g and z_top > ha - ah - g:
             z_top = ha - ah - g
@@ -271,10 +290,16 @@ def park(rng: np.random.Generator, max_parts: int) -> Builder:
         back_slat, turn = prim.box((c.L - 2 * shrink, bt, kh)), None
     yb = fd / 2 - s - bt / 2
     for lo in bands[:n_back]:
-        b.add(back_slat, "slat" if same else "back_slat", at=(0, yb, lo + kh / 2), rotation=turn, joins=frames)
+        b.add(
+            back_slat, "slat" if same else "back_slat", at=(0, yb, lo + kh / 2), rotation=turn, joins=frames
+        )
     if stretch:
-        b.add(prim.box((2 * xf - ft, max(rng.uniform(0.02, 0.04), c.tmin), lh * rng.uniform(0.6, 1.0))),
-              "stretcher", at=(0, 0, z1 + lh / 2), joins=frames)
+        b.add(
+            prim.box((2 * xf - ft, max(rng.uniform(0.02, 0.04), c.tmin), lh * rng.uniform(0.6, 1.0))),
+            "stretcher",
+            at=(0, 0, z1 + lh / 2),
+            joins=frames,
+        )
     b.params.update(seat_slats=n_seat, back_slats=n_back, stretcher=stretch)
     return b
 

@@ -17,6 +17,8 @@ from assembly_sim.geometry import primitives as prim
 from assembly_sim.geometry import solids
 
 TILT_MAX = np.deg2rad(12.0)
+# How often each of LEG_STYLES (box, tapered, round, cone, turned) is drawn for legs under a seat.
+LEG_WEIGHTS = (0.2, 0.2, 0.15, 0.15, 0.3)
 Range = tuple[float, float]
 
 
@@ -84,6 +86,18 @@ def add_stretchers(
     z1 = rng.uniform(0.10, 0.20)
     side = prim.box((sw, 2 * y - ld, sh))
     fl, fr, bl, br = legs
+    if kind == 3 and rng.random() < 0.5:
+        # An H of stretchers in one piece (the cross bar reaches into the side bars).
+        cd = max(rng.uniform(0.015, 0.025), c.tmin)
+        yc = rng.uniform(-0.1, 0.1) * y
+        h_frame = solids.union(
+            side.transformed(None, (-x, 0, 0)),
+            side.transformed(None, (x, 0, 0)),
+            prim.box((2 * x, cd, max(0.85 * sh, c.tmin)), center=(0, yc, 0)),
+        )
+        b.add(h_frame, "stretcher_frame", at=(0, 0, z1), joins=legs)
+        b.params.update(stretchers=kind, stretcher_frame=True)
+        return
     sides = [
         b.add(side, "stretcher", at=(sx * x, 0, z1), joins=[f, r]) for sx, f, r in ((-1, fl, bl), (1, fr, br))
     ]
@@ -100,8 +114,15 @@ def add_stretchers(
 
 
 def add_back(
-    b: Builder, c: Chair, seat: int, width: float, bt: float, y_rear: float, tilt: float,
-    rng: np.random.Generator | None = None, min_side: float = 0.0,
+    b: Builder,
+    c: Chair,
+    seat: int,
+    width: float,
+    bt: float,
+    y_rear: float,
+    tilt: float,
+    rng: np.random.Generator | None = None,
+    min_side: float = 0.0,
 ) -> int:
     """A back standing on the seat, its bottom rear edge at ``y_rear``, leaning back by ``tilt``.
 
@@ -111,7 +132,7 @@ def add_back(
     """
     y1 = y_rear - bt
     b.params.update(back_tilt_deg=float(np.rad2deg(tilt)))
-    style = "panel" if rng is None else str(rng.choice(shapes.BACK_STYLES, p=[0.3, 0.2, 0.2, 0.15, 0.15]))
+    style = "panel" if rng is None else str(rng.choice(shapes.BACK_STYLES, p=[0.2, 0.25, 0.25, 0.15, 0.15]))
     if rng is None:
         dy = c.Hb * np.tan(tilt)
         back = prim.sheared_box((width, bt, c.Hb), (0, dy), center=(0, bt / 2 + dy / 2, c.Hb / 2))
@@ -149,7 +170,7 @@ def add_arms(
     ys = [y_post + pd / 2]
     if posts == 2:
         ys.append(0.5 * (y_post + y_back))
-    if posts == 1 and rng.random() < 0.6:
+    if posts == 1 and rng.random() < 0.7:
         # One bent piece: the post reaches into the rest, so the union is one solid.
         arm = solids.union(
             rest.transformed(None, (0, 0.5 * (front + y_back), c.Hs + ha + rt / 2)),
@@ -178,10 +199,10 @@ def back_thickness(rng: np.random.Generator, c: Chair) -> float:
 
 
 def four_leg(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Seat on four legs (box, tapered, round or turned) with a panel back; optional cushion."""
+    """Seat on four legs (box, tapered, round, cone or turned) with a back; optional cushion."""
     c = chair_dims(rng)
     b = Builder()
-    style = str(rng.choice(LEG_STYLES))
+    style = str(rng.choice(LEG_STYLES, p=LEG_WEIGHTS))
     cushion = rng.random() < 0.35
     counts = fit_budget(6, {"cushion": int(cushion)}, [("cushion", 0)], max_parts)
     seat, corner = add_seat(b, rng, c)
@@ -216,8 +237,8 @@ def armchair(rng: np.random.Generator, max_parts: int) -> Builder:
     """Four legs, a vertical full-width back and two armrests on posts; optional side stretchers."""
     c = chair_dims(rng, width=(0.48, 0.62))
     b = Builder()
-    style = str(rng.choice(LEG_STYLES))
-    posts = int(rng.choice([1, 2]))
+    style = str(rng.choice(LEG_STYLES, p=LEG_WEIGHTS))
+    posts = int(rng.choice([1, 2], p=[0.65, 0.35]))
     stretch = 2 if style == "box" and rng.random() < 0.5 else 0
     counts = fit_budget(
         8, {"posts": 2 * posts, "stretchers": stretch}, [("stretchers", 0), ("posts", 2)], max_parts
@@ -230,7 +251,9 @@ def armchair(rng: np.random.Generator, max_parts: int) -> Builder:
     bt, e = back_thickness(rng, c), rng.uniform(0.0, 0.02)
     back = add_back(b, c, seat, c.W, bt, c.D / 2 - e, 0.0, rng, min_side=aw)
     y_back = c.D / 2 - e - bt
-    add_arms(b, rng, c, seat, (back, back), y_back, c.W / 2 - aw / 2, aw, ha, rt, counts["posts"] // 2, corner)
+    add_arms(
+        b, rng, c, seat, (back, back), y_back, c.W / 2 - aw / 2, aw, ha, rt, counts["posts"] // 2, corner
+    )
     return b
 
 
@@ -240,7 +263,7 @@ def slatted_back(rng: np.random.Generator, max_parts: int) -> Builder:
     b = Builder()
     arms = rng.random() < 0.35
     kind = int(rng.choice([0, 2, 4], p=[0.4, 0.3, 0.3]))
-    style = "box" if kind else str(rng.choice(LEG_STYLES))
+    style = "box" if kind else str(rng.choice(LEG_STYLES, p=LEG_WEIGHTS))
     vertical = rng.random() < 0.4
     k = int(rng.integers(3, 8))
     counts = fit_budget(
@@ -272,29 +295,35 @@ def slatted_back(rng: np.random.Generator, max_parts: int) -> Builder:
     add_stretchers(b, rng, c, legs, geom, counts["stretchers"])
     y0 = c.D / 2 - e - pd
     xo = c.W / 2 - m
-    post = prim.sheared_box((pw, pd, hp), (0, hp * tan))
+    # A flat-pack ladder back often comes glued up in one piece: then every piece reaches into
+    # its neighbours (posts into the rail, slats into the posts) and they are unioned.
+    one_piece = rng.random() < 0.4
+    pieces: list[prim.Mesh] = []
+
+    def put(shape: prim.Mesh, label: str, at: tuple[float, float, float], joins: list[int]) -> int:
+        if one_piece:
+            pieces.append(shape.transformed(None, at))
+            return -1
+        return b.add(shape, label, at=at, joins=joins)
+
+    reach = rh / 2 if one_piece else 0.0
+    hq = hp + reach
+    post = prim.sheared_box((pw, pd, hq), (0, hq * tan))
     posts = [
-        b.add(
-            post,
-            "back_post",
-            at=(sx * (xo - pw / 2), y0 + pd / 2 + hp * tan / 2, c.Hs + hp / 2),
-            joins=[seat],
-        )
+        put(post, "back_post", (sx * (xo - pw / 2), y0 + pd / 2 + hq * tan / 2, c.Hs + hq / 2), [seat])
         for sx in (-1, 1)
     ]
     rail = prim.sheared_box((2 * xo, pd, rh), (0, rh * tan))
-    top = b.add(
-        rail, "top_rail", at=(0, y0 + hp * tan + pd / 2 + rh * tan / 2, c.Hs + hp + rh / 2), joins=posts
-    )
+    top = put(rail, "top_rail", (0, y0 + hp * tan + pd / 2 + rh * tan / 2, c.Hs + hp + rh / 2), posts)
     xi = xo - pw
     n = counts["slats"]
     if vertical:
         r = min(max(rng.uniform(0.008, 0.014), c.tmin / 2), pd / 2)
         n = max(1, min(n, int((2 * xi - c.clear) // (2 * r + c.clear))))
-        spindle = prim.cylinder(r, hp, segments=12, shift=(0, hp * tan))
+        spindle = prim.cylinder(r, hq, segments=12, shift=(0, hq * tan))
         for j in range(n):
             x = -xi + (j + 1) * 2 * xi / (n + 1)
-            b.add(spindle, "spindle", at=(x, y0 + pd / 2 + hp * tan / 2, c.Hs + hp / 2), joins=[seat, top])
+            put(spindle, "spindle", (x, y0 + pd / 2 + hq * tan / 2, c.Hs + hq / 2), [seat, top])
     else:
         lo = rng.uniform(0.06, 0.14)
         band = hp - lo - c.clear
@@ -303,11 +332,14 @@ def slatted_back(rng: np.random.Generator, max_parts: int) -> Builder:
         sh = max(min(sh, (band - (n - 1) * c.clear) / n), c.tmin)
         pitch = (band - sh) / (n - 1) if n > 1 else 0.0
         sd = min(max(pd * rng.uniform(0.5, 0.8), c.tmin), pd)
-        slat = prim.sheared_box((2 * xi, sd, sh), (0, sh * tan))
+        slat = prim.sheared_box((2 * xi + (pw if one_piece else 0.0), sd, sh), (0, sh * tan))
         for j in range(n):
             z = lo + j * pitch + sh / 2
-            b.add(slat, "slat", at=(0, y0 + (pd - sd) / 2 + sd / 2 + z * tan, c.Hs + z), joins=posts)
-    b.params.update(back="spindles" if vertical else "slats", slats=n)
+            put(slat, "slat", (0, y0 + (pd - sd) / 2 + sd / 2 + z * tan, c.Hs + z), posts)
+    if one_piece:
+        back = b.add(solids.union(*pieces), "back", joins=[seat])
+        posts = [back, back]
+    b.params.update(back="spindles" if vertical else "slats", slats=n, one_piece_back=one_piece)
     if counts["arms"]:
         aw = min(max(pw * rng.uniform(0.85, 1.0), c.tmin), pw)
         add_arms(b, rng, c, seat, (posts[0], posts[1]), y0, xo - pw / 2, aw, ha, rt, 1, corner)

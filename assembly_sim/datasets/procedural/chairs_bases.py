@@ -47,12 +47,22 @@ def sled(rng: np.random.Generator, max_parts: int) -> Builder:
     else:
         ud = c.D * rng.uniform(0.25, 0.5)
         ys = [0.0]
-    if len(ys) == 2 and rng.random() < 0.5:
+    if len(ys) == 2 and rng.random() < 0.7:
         # Each side one welded sled frame: runner, two uprights and a top rail under the seat.
         hf, th = c.Hs - c.st, max(rng.uniform(0.02, 0.035), c.tmin)
         y0, y1 = yr - lr / 2, yr + lr / 2
-        outline = np.array([[y0, 0.0], [y1, 0.0], [y1, rh], [yb + ud / 2, rh], [yb + ud / 2, hf], [yf - ud / 2, hf],
-                            [yf - ud / 2, rh], [y0, rh]])
+        outline = np.array(
+            [
+                [y0, 0.0],
+                [y1, 0.0],
+                [y1, rh],
+                [yb + ud / 2, rh],
+                [yb + ud / 2, hf],
+                [yf - ud / 2, hf],
+                [yf - ud / 2, rh],
+                [y0, rh],
+            ]
+        )
         hole = solids.rectangle_ring(yf + ud / 2, rh, yb - ud / 2, hf - th)
         frame = solids.profile(outline, rw, "yz", [hole])
         runners = [b.add(frame, "sled_frame", at=(sx * xr, 0, 0), joins=[seat]) for sx in (-1, 1)]
@@ -101,7 +111,7 @@ def swivel(rng: np.random.Generator, max_parts: int) -> Builder:
     sh = min(max(rng.uniform(0.03, 0.045), c.tmin), hh - 0.015)
     ls = rng.uniform(0.2, 0.28)
     theta0 = -np.pi / 2
-    if rng.random() < 0.5:
+    if rng.random() < 0.6:
         star = shapes.star_base(n, a + ls, sw, hh, a, theta0, arm_height=sh)
         hub = b.add(star, "star_base")
         n_spokes = 0
@@ -138,8 +148,9 @@ def swivel(rng: np.random.Generator, max_parts: int) -> Builder:
         back = add_back(b, c, seat, c.W, bt, c.D / 2 - e, 0.0, rng, min_side=aw)
         add_arms(b, rng, c, seat, (back, back), c.D / 2 - e - bt, c.W / 2 - aw / 2, aw, ha, rt, 1, corner)
     else:
-        add_back(b, c, seat, c.W - 2 * rng.uniform(0.0, 0.04), bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX),
-                    rng)
+        add_back(
+            b, c, seat, c.W - 2 * rng.uniform(0.0, 0.04), bt, c.D / 2 - e, rng.uniform(0.0, TILT_MAX), rng
+        )
     b.params.update(spokes=n, star="one_piece" if n_spokes == 0 else "spokes")
     return b
 
@@ -159,7 +170,9 @@ def block(rng: np.random.Generator, max_parts: int) -> Builder:
         panel = prim.box((pt, c.D, c.Hs + ha))
         if rng.random() < 0.6:
             rise = rng.uniform(0.4, 0.8) * (c.Hs - st - 0.03)
-            panel = solids.profile(shapes.arch_end(c.D, c.Hs + ha, c.D * rng.uniform(0.5, 0.8), rise), pt, "yz")
+            panel = solids.profile(
+                shapes.arch_end(c.D, c.Hs + ha, c.D * rng.uniform(0.5, 0.8), rise), pt, "yz"
+            )
             panel = panel.transformed(None, (0, 0, -(c.Hs + ha) / 2))
         sides = [
             b.add(panel, "side_panel", at=(sx * (c.W / 2 - pt / 2), 0, (c.Hs + ha) / 2)) for sx in (-1, 1)

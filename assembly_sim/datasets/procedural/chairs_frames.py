@@ -43,8 +43,12 @@ def side_frame(rng: np.random.Generator, max_parts: int) -> Builder:
     yb = c.D / 2 - s + rng.uniform(0.0, s - bt) + bt / 2
     b.add(back, "back", at=(0, yb, z0), joins=frames)
     if stretch:
-        b.add(prim.box((inner, max(rng.uniform(0.02, 0.03), c.tmin), lh * rng.uniform(0.6, 1.0))), "stretcher",
-              at=(0, 0, z1 + lh / 2), joins=frames)
+        b.add(
+            prim.box((inner, max(rng.uniform(0.02, 0.03), c.tmin), lh * rng.uniform(0.6, 1.0))),
+            "stretcher",
+            at=(0, 0, z1 + lh / 2),
+            joins=frames,
+        )
     b.params.update(back=style, low_rail=len(rails) == 2, stretcher=stretch)
     return b
 
@@ -77,7 +81,9 @@ def shell(rng: np.random.Generator, max_parts: int) -> Builder:
         u = x_flat - rng.uniform(0.03, 0.08) - tw / 2
         bend = tw / 2 + tw * rng.uniform(0.8, 2.0)
         path = np.array([[-u, 0.0], [-u, h - tw / 2], [u, h - tw / 2], [u, 0.0]])
-        tube = shapes.sheared(shapes.bent_tube(path, tw, tw, "xz", bend, rng.uniform(0.15, 0.3)), (0.0, splay / h))
+        tube = shapes.sheared(
+            shapes.bent_tube(path, tw, tw, "xz", bend, rng.uniform(0.15, 0.3)), (0.0, splay / h)
+        )
         yf = -c.D / 2 + rng.uniform(0.04, 0.08) + tw / 2
         yr = y_flat - rng.uniform(0.02, 0.05) - tw / 2
         b.add(tube, "tube_frame", at=(0, yf - splay, 0), joins=[seat])
@@ -92,8 +98,12 @@ def shell(rng: np.random.Generator, max_parts: int) -> Builder:
             leg = prim.cylinder(lw / 2, h, 16, shift=(0.0, splay))
         else:
             taper = rng.uniform(0.6, 0.85) if style == "tapered" else 1.0
-            leg = prim.loft([(-h / 2, prim.rectangle(lw * taper, lw * taper, (0.0, -splay / 2))),
-                             (h / 2, prim.rectangle(lw, lw, (0.0, splay / 2)))])
+            leg = prim.loft(
+                [
+                    (-h / 2, prim.rectangle(lw * taper, lw * taper, (0.0, -splay / 2))),
+                    (h / 2, prim.rectangle(lw, lw, (0.0, splay / 2))),
+                ]
+            )
         for sx in (-1, 1):
             b.add(leg, "leg", at=(sx * x, yf - splay / 2, h / 2), joins=[seat])
         for sx in (-1, 1):
@@ -130,8 +140,12 @@ def cantilever(rng: np.random.Generator, max_parts: int) -> Builder:
     # The seat stays clear of the rear bend (where a post rises) and rests on the straight stretch.
     y1 = ys - (r + tw / 2 + c.clear if posts else tw / 2)
     y0 = -c.D / 2
-    seat = b.add(slab(2 * xt + tw + 2 * rng.uniform(0.0, 0.02), y1 - y0, c.st, rng.uniform(0.005, 0.02)), "seat",
-                 at=(0, 0.5 * (y0 + y1), c.Hs - c.st / 2), joins=frames)
+    seat = b.add(
+        slab(2 * xt + tw + 2 * rng.uniform(0.0, 0.02), y1 - y0, c.st, rng.uniform(0.005, 0.02)),
+        "seat",
+        at=(0, 0.5 * (y0 + y1), c.Hs - c.st / 2),
+        joins=frames,
+    )
     if posts:
         flat = tw * (1 - 2 * corner) * 0.95
         bt = min(back_thickness(rng, c), flat)

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.builder import Builder
 from assembly_sim.geometry import primitives as prim
+from assembly_sim.geometry import solids
 
 LEG_STYLES = ("box", "tapered", "round", "cone", "turned")
 # Legs with flat vertical faces all the way down, so stretchers can butt against them.
@@ -18,7 +21,12 @@ FLAT_LEG_STYLES = ("box",)
 
 
 def leg_shape(
-    style: str, width: float, depth: float, height: float, taper: float = 0.7, straight: float = 0.0,
+    style: str,
+    width: float,
+    depth: float,
+    height: float,
+    taper: float = 0.7,
+    straight: float = 0.0,
     profile: int = 0,
 ) -> prim.Mesh:
     """A leg centred at the origin: ``box``, ``tapered`` (narrowing down), ``round``, ``cone``
@@ -139,3 +147,32 @@ def carcass(
             joins=[top, bottom, *sides],
         )
     return Carcass(sides, top, bottom, back, base_parts, w2 - t, z_lo, height - t, y_back, z_front_lo)
+
+
+def bins(
+    b: Builder,
+    rng: np.random.Generator,
+    cells: list[tuple[int, float, float, float]],
+    n: int,
+    size: tuple[float, float, float],
+    gap: float,
+    tmin: float,
+) -> list[int]:
+    """Open boxes (baskets) standing in ``n`` of the equal ``cells``, drawn at random.
+
+    ``cells`` lists ``(floor part, x, y, z)``: the part a box stands on, the cell's centre in x
+    and y and its floor height; ``size`` is a cell's clear ``(width, depth, height)``. Each box
+    keeps ``gap`` from the cell's walls and stands 55-85 % of its height.
+    """
+    w, d, h = size
+    hb = h * rng.uniform(0.55, 0.85)
+    shape = solids.open_box(
+        (w - 2 * gap, d - 2 * gap, hb),
+        max(rng.uniform(0.006, 0.01), tmin / 2),
+        max(rng.uniform(0.006, 0.01), tmin),
+    )
+    chosen = sorted(rng.choice(len(cells), size=min(n, len(cells)), replace=False).tolist())
+    return [
+        b.add(shape, "bin", at=(cells[k][1], cells[k][2], cells[k][3] + hb / 2), joins=[cells[k][0]])
+        for k in chosen
+    ]

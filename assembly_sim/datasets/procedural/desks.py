@@ -74,7 +74,9 @@ def side_frame(rng: np.random.Generator, c: Desk, depth: float, height: float, s
         if rng.random() < 0.7:
             rails.append((0.0, max(rng.uniform(0.03, 0.06), c.tmin)))
         outline, holes = shapes.ladder(-depth / 2, depth / 2, s, (height, height), rails)
-        return Frame(solids.profile(outline, ft, "yz", holes), ft, (depth / 2 - s, depth / 2, 0.0, height), style)
+        return Frame(
+            solids.profile(outline, ft, "yz", holes), ft, (depth / 2 - s, depth / 2, 0.0, height), style
+        )
     tw = max(rng.uniform(0.03, 0.05), c.tmin)
     r = tw / 2 + tw * rng.uniform(0.5, 1.5)
     corner = rng.uniform(0.15, 0.3)
@@ -85,8 +87,9 @@ def side_frame(rng: np.random.Generator, c: Desk, depth: float, height: float, s
     return Frame(shapes.bent_tube(path, tw, tw, "yz", r, corner), tw, back, style)
 
 
-def connector(b: Builder, rng: np.random.Generator, c: Desk, f: Frame, xf: float, frames: list[int],
-              top: int) -> int:
+def connector(
+    b: Builder, rng: np.random.Generator, c: Desk, f: Frame, xf: float, frames: list[int], top: int
+) -> int:
     """A modesty panel (or a cross bar) between two frames at ``x = +-xf``, against their rear uprights."""
     y0, y1, z0, z1 = f.back
     inner = 2 * xf - f.thickness
@@ -120,7 +123,14 @@ def frame(rng: np.random.Generator, max_parts: int) -> Builder:
 
 
 def drawer_cabinet(
-    b: Builder, rng: np.random.Generator, c: Desk, x0: float, x1: float, depth: float, height: float, k: int,
+    b: Builder,
+    rng: np.random.Generator,
+    c: Desk,
+    x0: float,
+    x1: float,
+    depth: float,
+    height: float,
+    k: int,
     handles: bool,
 ) -> int:
     """A cabinet of ``k`` drawers on the floor in ``[x0, x1]``, ``depth`` deep from the front
@@ -150,8 +160,12 @@ def drawer_cabinet(
         box = solids.open_box((w - 2 * t - 2 * g, depth - g, hb), wall)
         d = b.add(box, "drawer_box", at=(xc, -g / 2, z + hb / 2), joins=[below])
         z0, z1 = z + g, z + heights[j] - g
-        front = b.add(prim.box((w - t, tf, z1 - z0)), "drawer_front", at=(xc, -depth / 2 - tf / 2, 0.5 * (z0 + z1)),
-                      joins=[d, *sides])
+        front = b.add(
+            prim.box((w - t, tf, z1 - z0)),
+            "drawer_front",
+            at=(xc, -depth / 2 - tf / 2, 0.5 * (z0 + z1)),
+            joins=[d, *sides],
+        )
         if handles:
             b.add(handle, "handle", at=(xc, -depth / 2 - tf, 0.5 * (z0 + z1)), joins=[front])
         if j < k - 1:
@@ -172,7 +186,7 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
         elif k > 1:
             k -= 1
         else:
-            raise DoesNotFit(f"a pedestal desk needs 7 parts, max_parts={max_parts}")
+            raise DoesNotFit(f"a pedestal desk needs 8 parts, max_parts={max_parts}")
     top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     cw = rng.uniform(0.35, 0.45)
@@ -216,8 +230,13 @@ def panel(rng: np.random.Generator, max_parts: int) -> Builder:
     zt = h - rng.uniform(0.08, 0.2)
     window = solids.rectangle_ring(-ed / 2 + m, zb, ed / 2 - m, zt)
     xe = c.W / 2 - rng.uniform(0.0, 0.06) - et / 2
-    ends = side_frames(b, solids.profile(shapes.arch_end(ed, h, ed * rng.uniform(0.3, 0.6), zb * 0.6), et,
-                                         "yz", [window]), xe, "end_panel", joins=(top,))
+    ends = side_frames(
+        b,
+        solids.profile(shapes.arch_end(ed, h, ed * rng.uniform(0.3, 0.6), zb * 0.6), et, "yz", [window]),
+        xe,
+        "end_panel",
+        joins=(top,),
+    )
     inner = 2 * xe - et
     mt = max(rng.uniform(0.016, 0.022), c.tmin)
     mh = rng.uniform(0.2, 0.35) * h
@@ -226,8 +245,12 @@ def panel(rng: np.random.Generator, max_parts: int) -> Builder:
     if shelf:
         st = max(rng.uniform(0.016, 0.022), c.tmin)
         zs = rng.uniform(zb * 0.6 + 0.02, max(zb * 0.6 + 0.03, 0.2))
-        b.add(prim.box((inner, ym - mt / 2 - c.clear + ed / 2, st)), "shelf",
-              at=(0, (ym - mt / 2 - c.clear - ed / 2) / 2, zs + st / 2), joins=ends)
+        b.add(
+            prim.box((inner, ym - mt / 2 - c.clear + ed / 2, st)),
+            "shelf",
+            at=(0, (ym - mt / 2 - c.clear - ed / 2) / 2, zs + st / 2),
+            joins=ends,
+        )
     b.params.update(shelf=shelf)
     return b
 
@@ -243,8 +266,16 @@ def l_desk(rng: np.random.Generator, max_parts: int) -> Builder:
     d2 = c.D if rng.random() < 0.5 else c.D * rng.uniform(0.75, 0.9)
     ret = rng.uniform(0.5, 0.9)
     x_in = c.W / 2 - d2
-    outline = np.array([[-c.W / 2, -c.D / 2], [x_in, -c.D / 2], [x_in, -c.D / 2 - ret], [c.W / 2, -c.D / 2 - ret],
-                        [c.W / 2, c.D / 2], [-c.W / 2, c.D / 2]])
+    outline = np.array(
+        [
+            [-c.W / 2, -c.D / 2],
+            [x_in, -c.D / 2],
+            [x_in, -c.D / 2 - ret],
+            [c.W / 2, -c.D / 2 - ret],
+            [c.W / 2, c.D / 2],
+            [-c.W / 2, c.D / 2],
+        ]
+    )
     h = c.H - c.tt
     top = b.add(solids.extrude(outline, (), h, c.H), "top")
     ov = rng.uniform(0.02, 0.06)
@@ -255,8 +286,13 @@ def l_desk(rng: np.random.Generator, max_parts: int) -> Builder:
         shape2 = f.shape
     else:
         shape2 = side_frame(rng, c, d2 - 2 * ov, h, "ring").shape
-    b.add(shape2, "side_frame", at=(c.W / 2 - d2 / 2, -c.D / 2 - ret + ov + f.thickness / 2, 0),
-          rotation=prim.rotation_z(-np.pi / 2), joins=[top])
+    b.add(
+        shape2,
+        "side_frame",
+        at=(c.W / 2 - d2 / 2, -c.D / 2 - ret + ov + f.thickness / 2, 0),
+        rotation=prim.rotation_z(-np.pi / 2),
+        joins=[top],
+    )
     lw = max(rng.uniform(0.05, 0.07), 1.3 * c.tmin)
     xl, yl = c.W / 2 - ov - lw / 2, c.D / 2 - ov - lw / 2
     leg = b.add(prim.box((lw, lw, h)), "leg", at=(xl, yl, h / 2), joins=[top])
@@ -264,8 +300,12 @@ def l_desk(rng: np.random.Generator, max_parts: int) -> Builder:
         mt = min(max(rng.uniform(0.016, 0.022), c.tmin), f.back[1] - f.back[0], lw)
         x0, x1 = -c.W / 2 + ov + f.thickness, xl - lw / 2
         mh = rng.uniform(0.2, 0.35) * h
-        b.add(prim.box((x1 - x0, mt, mh)), "modesty_panel", at=(0.5 * (x0 + x1), c.D / 2 - ov - mt / 2, h - mh / 2),
-              joins=[left, leg, top])
+        b.add(
+            prim.box((x1 - x0, mt, mh)),
+            "modesty_panel",
+            at=(0.5 * (x0 + x1), c.D / 2 - ov - mt / 2, h - mh / 2),
+            joins=[left, leg, top],
+        )
     b.params.update(return_depth=ret, modesty=modesty)
     return b
 
@@ -299,8 +339,10 @@ def hutch(rng: np.random.Generator, max_parts: int) -> Builder:
     yc = y_back - bt - hd / 2
     hw = c.W - 2 * rng.uniform(0.0, 0.05)
     side = prim.box((t, hd, hh - t))
-    sides = [b.add(side, "hutch_side", at=(sx * (hw / 2 - t / 2), yc, c.H + (hh - t) / 2), joins=[top])
-             for sx in (-1, 1)]
+    sides = [
+        b.add(side, "hutch_side", at=(sx * (hw / 2 - t / 2), yc, c.H + (hh - t) / 2), joins=[top])
+        for sx in (-1, 1)
+    ]
     htop = b.add(prim.box((hw, hd, t)), "hutch_top", at=(0, yc, c.H + hh - t / 2), joins=sides)
     shelf = prim.box((hw - 2 * t, hd, t))
     for j in range(n_shelves):
@@ -315,7 +357,7 @@ def hutch(rng: np.random.Generator, max_parts: int) -> Builder:
 
 TEMPLATES: dict[str, Template] = {
     "frame": Template(frame, 4),
-    "pedestal": Template(pedestal, 7),
+    "pedestal": Template(pedestal, 8),
     "panel": Template(panel, 4),
     "l_desk": Template(l_desk, 4),
     "hutch": Template(hutch, 8),

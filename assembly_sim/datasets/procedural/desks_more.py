@@ -37,10 +37,22 @@ def i_leg(rng: np.random.Generator, max_parts: int) -> Builder:
     fh = max(rng.uniform(0.03, 0.06), c.tmin)
     ah = max(rng.uniform(0.03, 0.06), c.tmin)
     lt = max(rng.uniform(0.04, 0.07), c.tmin)
-    outline = np.array([
-        [-fl / 2, 0.0], [fl / 2, 0.0], [fl / 2, fh], [cw / 2, fh], [cw / 2, h - ah], [al / 2, h - ah], [al / 2, h],
-        [-al / 2, h], [-al / 2, h - ah], [-cw / 2, h - ah], [-cw / 2, fh], [-fl / 2, fh],
-    ])
+    outline = np.array(
+        [
+            [-fl / 2, 0.0],
+            [fl / 2, 0.0],
+            [fl / 2, fh],
+            [cw / 2, fh],
+            [cw / 2, h - ah],
+            [al / 2, h - ah],
+            [al / 2, h],
+            [-al / 2, h],
+            [-al / 2, h - ah],
+            [-cw / 2, h - ah],
+            [-cw / 2, fh],
+            [-fl / 2, fh],
+        ]
+    )
     xl = c.W / 2 - rng.uniform(0.05, 0.15) - lt / 2
     legs = side_frames(b, solids.profile(outline, lt, "yz"), xl, "leg", joins=(top,))
     inner = 2 * xl - lt
@@ -81,14 +93,19 @@ def writing(rng: np.random.Generator, max_parts: int) -> Builder:
     z = h - ah / 2
     b.add(prim.box((2 * x - lw, at, ah)), "apron", at=(0, yo, z), joins=[bl, br, top])
     along = prim.box((at, 2 * y - lw, ah))
-    aprons = [b.add(along, "apron", at=(sx * xo, 0, z), joins=[f, r, top]) for sx, f, r in ((-1, fl, bl), (1, fr, br))]
+    aprons = [
+        b.add(along, "apron", at=(sx * xo, 0, z), joins=[f, r, top])
+        for sx, f, r in ((-1, fl, bl), (1, fr, br))
+    ]
     # Runners along the side aprons' inner faces, from the front legs to the back legs.
     rw = min(max(rng.uniform(0.012, 0.02), c.tmin), lw - at - 0.002)
     rh = max(rng.uniform(0.015, 0.022), c.tmin)
     xi = xo - at / 2
     runner = prim.box((rw, 2 * y - lw, rh))
-    runners = [b.add(runner, "runner", at=(sx * (xi - rw / 2), 0, h - ah + rh / 2), joins=[a, f, r])
-               for sx, a, f, r in ((-1, aprons[0], fl, bl), (1, aprons[1], fr, br))]
+    runners = [
+        b.add(runner, "runner", at=(sx * (xi - rw / 2), 0, h - ah + rh / 2), joins=[a, f, r])
+        for sx, a, f, r in ((-1, aprons[0], fl, bl), (1, aprons[1], fr, br))
+    ]
     gap = max(0.45 * c.tmin, 0.004)
     zb = h - ah + rh
     hb = h - gap - zb
@@ -96,13 +113,21 @@ def writing(rng: np.random.Generator, max_parts: int) -> Builder:
     d = b.add(box, "drawer_box", at=(0, 0, zb + hb / 2), joins=[*runners, *aprons])
     tf = max(rng.uniform(0.016, 0.022), c.tmin)
     fw = 2 * (x - lw / 2 - gap)
-    front = b.add(prim.box((fw, tf, zb + hb - (h - ah))), "drawer_front",
-                  at=(0, -(y - lw / 2) - tf / 2, 0.5 * (h - ah + zb + hb)), joins=[d])
+    front = b.add(
+        prim.box((fw, tf, zb + hb - (h - ah))),
+        "drawer_front",
+        at=(0, -(y - lw / 2) - tf / 2, 0.5 * (h - ah + zb + hb)),
+        joins=[d],
+    )
     if handle:
         bar = max(rng.uniform(0.01, 0.014), c.tmin)
         hl = min(rng.uniform(0.08, 0.14), 0.3 * fw)
-        b.add(shapes.bar_handle(hl, max(0.025, 1.6 * bar), bar), "handle",
-              at=(0, -(y - lw / 2) - tf, 0.5 * (h - ah + zb + hb)), joins=[front])
+        b.add(
+            shapes.bar_handle(hl, max(0.025, 1.6 * bar), bar),
+            "handle",
+            at=(0, -(y - lw / 2) - tf, 0.5 * (h - ah + zb + hb)),
+            joins=[front],
+        )
     b.params.update(leg_style=style, handle=handle)
     return b
 
@@ -174,8 +199,12 @@ def cubes(rng: np.random.Generator, max_parts: int) -> Builder:
     if modesty:
         mt = max(rng.uniform(0.016, 0.022), c.tmin)
         mh = rng.uniform(0.2, 0.35) * h
-        b.add(prim.box((2 * xc - cw, mt, mh)), "modesty_panel", at=(0, yc + dc / 2 - mt / 2, h - mh / 2),
-              joins=[*boxes, top])
+        b.add(
+            prim.box((2 * xc - cw, mt, mh)),
+            "modesty_panel",
+            at=(0, yc + dc / 2 - mt / 2, h - mh / 2),
+            joins=[*boxes, top],
+        )
     b.params.update(shelves=shelves, modesty=modesty)
     return b
 
@@ -208,8 +237,10 @@ def welded(rng: np.random.Generator, max_parts: int) -> Builder:
         rl = rng.uniform(0.5, 0.8) * c.W
         yr = c.D / 2 - rd / 2 - rng.uniform(0.0, 0.03)
         block = prim.box((bw, rd, rh))
-        blocks = [b.add(block, "riser_block", at=(sx * (rl / 2 - bw / 2), yr, c.H + rh / 2), joins=[top])
-                  for sx in (-1, 1)]
+        blocks = [
+            b.add(block, "riser_block", at=(sx * (rl / 2 - bw / 2), yr, c.H + rh / 2), joins=[top])
+            for sx in (-1, 1)
+        ]
         b.add(prim.box((rl, rd, rt)), "riser", at=(0, yr, c.H + rh + rt / 2), joins=blocks)
     b.params.update(frame=style, riser=riser)
     return b

@@ -23,7 +23,11 @@ Band = tuple[float, float]
 
 
 def ladder(
-    u0: float, u1: float, stiles: float | tuple[float, float], tops: tuple[float, float], rails: Sequence[Band],
+    u0: float,
+    u1: float,
+    stiles: float | tuple[float, float],
+    tops: tuple[float, float],
+    rails: Sequence[Band],
     v0: float = 0.0,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """Outline and holes of a frame: two stiles joined by rails, as one flat part.
@@ -53,15 +57,23 @@ def ladder(
         pts += [(a, hi), (a, hl)]
     pts += [(u0, hl)]
     holes = [
-        solids.rectangle_ring(a, r0[1], b, r1[0]) for r0, r1 in zip(rails[:-1], rails[1:], strict=True)
+        solids.rectangle_ring(a, r0[1], b, r1[0])
+        for r0, r1 in zip(rails[:-1], rails[1:], strict=True)
         if r1[0] > r0[1]
     ]
     return clean(np.array(pts, dtype=np.float64)), holes
 
 
 def slatted_board(
-    length: float, depth: float, slats: int, gap: float, thickness: float,
-    battens: Sequence[float], batten_width: float, batten_height: float, batten_depth: float | None = None,
+    length: float,
+    depth: float,
+    slats: int,
+    gap: float,
+    thickness: float,
+    battens: Sequence[float],
+    batten_width: float,
+    batten_height: float,
+    batten_depth: float | None = None,
 ) -> prim.Mesh:
     """A slatted seat or shelf as one part: ``slats`` slats along x on battens across them beneath.
 
@@ -74,8 +86,10 @@ def slatted_board(
     if w <= 0 or slats < 1:
         raise ValueError(f"{slats} slats with gap {gap} do not fit in depth {depth}")
     bd = depth if batten_depth is None else batten_depth
-    parts = [prim.box((length, w, thickness), center=(0.0, -depth / 2 + w / 2 + k * (w + gap), -thickness / 2))
-             for k in range(slats)]
+    parts = [
+        prim.box((length, w, thickness), center=(0.0, -depth / 2 + w / 2 + k * (w + gap), -thickness / 2))
+        for k in range(slats)
+    ]
     # Battens reach halfway into the slats, so the union is one solid (not boxes that merely touch).
     zb = -thickness - batten_height
     size = (batten_width, bd, batten_height + thickness / 2)
@@ -112,10 +126,18 @@ def a_frame(
 
     if inner(height) <= 0 or not (0 < bar[0] < bar[1] < height - top_band):
         raise ValueError("the A-frame's legs, bar and top do not fit")
-    outline = np.array([
-        [-bottom / 2, 0.0], [-inner(0.0), 0.0], [-inner(bar[0]), bar[0]], [inner(bar[0]), bar[0]],
-        [inner(0.0), 0.0], [bottom / 2, 0.0], [top / 2, height], [-top / 2, height],
-    ])
+    outline = np.array(
+        [
+            [-bottom / 2, 0.0],
+            [-inner(0.0), 0.0],
+            [-inner(bar[0]), bar[0]],
+            [inner(bar[0]), bar[0]],
+            [inner(0.0), 0.0],
+            [bottom / 2, 0.0],
+            [top / 2, height],
+            [-top / 2, height],
+        ]
+    )
     v1 = height - top_band
     hole = np.array([[-inner(bar[1]), bar[1]], [inner(bar[1]), bar[1]], [inner(v1), v1], [-inner(v1), v1]])
     return outline, [hole]
@@ -135,15 +157,31 @@ def x_frame(foot: float, top: float, height: float, bar: float) -> np.ndarray:
     if foot - h <= -foot + h or top - h <= -top + h:
         raise ValueError("the X's bars are too wide for its feet and tops")
     pts = [
-        l1[0], r1[0], _cross(r1, l2), l2[0], r2[0], _cross(r2, r1), r1[1], l1[1], _cross(l1, r2), r2[1],
-        l2[1], _cross(l2, l1),
+        l1[0],
+        r1[0],
+        _cross(r1, l2),
+        l2[0],
+        r2[0],
+        _cross(r2, r1),
+        r1[1],
+        l1[1],
+        _cross(l1, r2),
+        r2[1],
+        l2[1],
+        _cross(l2, l1),
     ]
     return np.array(pts, dtype=np.float64)
 
 
 def bent_tube(
-    path: np.ndarray, width: float, depth: float, plane: str, radius: float, corner: float = 0.3,
-    offset: float = 0.0, segments: int = 5,
+    path: np.ndarray,
+    width: float,
+    depth: float,
+    plane: str,
+    radius: float,
+    corner: float = 0.3,
+    offset: float = 0.0,
+    segments: int = 5,
 ) -> prim.Mesh:
     """A bent rectangular tube (rounded corners ``corner`` times its smaller side) along ``path``.
 
@@ -159,7 +197,7 @@ def bent_tube(
 
 
 def bar_handle(length: float, standoff: float, bar: float, vertical: bool = False) -> prim.Mesh:
-    """A U-shaped bar handle on two square mounting pads that end on the plane ``y = 0``; the grip is at ``y < 0``.
+    """A U-shaped bar handle on two square mounting pads ending on ``y = 0``; the grip is at ``y < 0``.
 
     ``length`` is its extent between the feet's outer faces (along x, or z when ``vertical``),
     ``standoff`` how far it stands out (to -y), ``bar`` the square bar's side. The pads (2.4 bars
@@ -190,21 +228,29 @@ def turned_leg(radius: float, height: float, style: int, segments: int = 16) -> 
     both ends with a collar at the top. All are concave (the silhouette curves inwards).
     """
     profiles = {
-        0: ([0.0, 0.04, 0.1, 0.2, 0.32, 0.5, 0.72, 0.8, 0.86, 0.9, 1.0],
-            [0.55, 0.55, 0.45, 0.8, 0.7, 0.42, 0.5, 0.45, 0.95, 1.0, 1.0]),
-        1: ([0.0, 0.06, 0.1, 0.16, 0.3, 0.36, 0.42, 0.62, 0.68, 0.74, 0.88, 0.92, 1.0],
-            [0.6, 0.6, 0.4, 0.4, 0.42, 0.85, 0.42, 0.45, 0.85, 0.45, 0.5, 1.0, 1.0]),
-        2: ([0.0, 0.08, 0.45, 0.8, 0.86, 0.9, 1.0],
-            [0.5, 0.45, 0.85, 0.5, 0.5, 1.0, 1.0]),
+        0: (
+            [0.0, 0.04, 0.1, 0.2, 0.32, 0.5, 0.72, 0.8, 0.86, 0.9, 1.0],
+            [0.55, 0.55, 0.45, 0.8, 0.7, 0.42, 0.5, 0.45, 0.95, 1.0, 1.0],
+        ),
+        1: (
+            [0.0, 0.06, 0.1, 0.16, 0.3, 0.36, 0.42, 0.62, 0.68, 0.74, 0.88, 0.92, 1.0],
+            [0.6, 0.6, 0.4, 0.4, 0.42, 0.85, 0.42, 0.45, 0.85, 0.45, 0.5, 1.0, 1.0],
+        ),
+        2: ([0.0, 0.08, 0.45, 0.8, 0.86, 0.9, 1.0], [0.5, 0.45, 0.85, 0.5, 0.5, 1.0, 1.0]),
     }
     zs, rs = profiles[style % len(profiles)]
-    return prim.loft([
-        ((z - 0.5) * height, prim.circle(r * radius, segments)) for z, r in zip(zs, rs, strict=True)
-    ])
+    return prim.loft(
+        [((z - 0.5) * height, prim.circle(r * radius, segments)) for z, r in zip(zs, rs, strict=True)]
+    )
 
 
 def star_base(
-    arms: int, reach: float, arm_width: float, height: float, hub: float, angle: float,
+    arms: int,
+    reach: float,
+    arm_width: float,
+    height: float,
+    hub: float,
+    angle: float,
     arm_height: float | None = None,
 ) -> prim.Mesh:
     """A one-piece star base standing on ``z = 0``: a hub of apothem ``hub`` and ``height`` and
@@ -233,7 +279,12 @@ BACK_STYLES = ("panel", "frame", "slats", "spindles", "cutout")
 
 
 def back_panel(
-    style: str, rng: np.random.Generator, width: float, thickness: float, height: float, tmin: float,
+    style: str,
+    rng: np.random.Generator,
+    width: float,
+    thickness: float,
+    height: float,
+    tmin: float,
     min_side: float = 0.0,
 ) -> prim.Mesh:
     """A chair back ``width`` x ``thickness`` x ``height`` standing on ``z = 0``, centred in x and y.
@@ -264,8 +315,12 @@ def back_panel(
         open_w = 2 * (w2 - side)
         k = max(1, min(k, int((open_w - bar) // (2 * bar))))
         gap = (open_w - k * bar) / (k + 1)
-        holes = [solids.rectangle_ring(-w2 + side + j * (gap + bar), rail, -w2 + side + j * (gap + bar) + gap,
-                                       height - rail) for j in range(k + 1)]
+        holes = [
+            solids.rectangle_ring(
+                -w2 + side + j * (gap + bar), rail, -w2 + side + j * (gap + bar) + gap, height - rail
+            )
+            for j in range(k + 1)
+        ]
     elif style == "cutout":
         hw, hh = rng.uniform(0.3, 0.5) * width, max(rng.uniform(0.08, 0.14) * height, tmin)
         zc = height - rail - hh / 2
@@ -274,6 +329,15 @@ def back_panel(
     else:
         raise ValueError(f"unknown back style {style!r}")
     return solids.profile(outline, thickness, "xz", holes)
+
+
+def recessed_panel(width: float, thickness: float, height: float, border: float, depth: float) -> prim.Mesh:
+    """A door or drawer front ``width`` x ``thickness`` x ``height`` (centred) whose front face
+    (-y) has a recessed field inside a ``border`` wide frame, ``depth`` deep (a shaker door)."""
+    if not (0 < depth < thickness and 0 < 2 * border < min(width, height)):
+        raise ValueError("the recess must fit inside the panel")
+    cut = prim.box((width - 2 * border, 2 * depth, height - 2 * border), center=(0.0, -thickness / 2, 0.0))
+    return solids.difference(prim.box((width, thickness, height)), cut)
 
 
 def sheared(mesh: prim.Mesh, shift: tuple[float, float]) -> prim.Mesh:

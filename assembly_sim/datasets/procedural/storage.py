@@ -20,9 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template, fit_budget, min_thickness
-from assembly_sim.datasets.procedural.components import Carcass, carcass, four, slab
+from assembly_sim.datasets.procedural.components import Carcass, bins, carcass, four, slab
 from assembly_sim.geometry import primitives as prim
+from assembly_sim.geometry import solids
 
 # Part count a base adds, and back.
 _BASE_PARTS = {"floor": 0, "plinth": 1, "legs": 4}
@@ -118,12 +120,21 @@ def _doors(
         mid = 0.5 * (x_lo + x_hi)
         spans = [(x_lo, mid - c.clear / 2), (mid + c.clear / 2, x_hi)]
     door = prim.box((spans[0][1] - spans[0][0], td, z1 - z0))
-    hw, hd = max(rng.uniform(0.015, 0.025), c.tmin), max(rng.uniform(0.02, 0.03), c.tmin)
+    # A shaker door has a recessed field: its handle stands on the field, clear of the border.
+    field = 0.0
+    if rng.random() < 0.5:
+        border = rng.uniform(0.04, 0.07)
+        door = shapes.recessed_panel(spans[0][1] - spans[0][0], td, z1 - z0, border, 0.4 * td)
+        field = 0.4 * td
+    bar = max(rng.uniform(0.009, 0.014), 0.8 * c.tmin)
+    hw, hd = 2.4 * bar, max(rng.uniform(0.025, 0.035), 1.6 * bar)
     hh = rng.uniform(*handle_h)
-    inset = rng.uniform(0.03, 0.06)
+    inset = rng.uniform(0.03, 0.06) + (border + 0.01 if field else 0.0)
     zh = z0 + (z1 - z0) * rng.uniform(0.45, 0.75)
-    zh = min(zh, z1 - hh / 2 - 0.02)
-    handle = prim.box((hw, hd, hh))
+    zh = min(zh, z1 - hh / 2 - 0.02 - (border if field else 0.0))
+    if field:
+        hh = max(min(hh, 2 * (zh - z0 - border - 0.01)), 3.2 * bar)
+    handle = shapes.bar_handle(hh, hd, bar, vertical=True)
     panels = [body.top, body.bottom, *body.sides, *behind]
     for k, (x0, x1) in enumerate(spans):
         d = b.add(door, "door", at=(0.5 * (x0 + x1), -c.D / 2 - td / 2, 0.5 * (z0 + z1)))
@@ -131,7 +142,7 @@ def _doors(
         if handles:
             # Near the edge the door opens at: the inner edge of a pair, the right edge of a single door.
             xh = (x0 + inset + hw / 2) if (n == 2 and k == 1) else (x1 - inset - hw / 2)
-            b.add(handle, "handle", at=(xh, -c.D / 2 - td - hd / 2, zh), joins=[d])
+            b.add(handle, "handle", at=(xh, -c.D / 2 - td + field, zh), joins=[d])
     b.params.update(doors=n, handles=handles)
 
 
@@ -145,15 +156,26 @@ def open_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
     b = Builder()
     base = _base_choice(rng, ("floor", "plinth", "legs"))
     k = int(np.clip(round(c.H / rng.uniform(0.28, 0.4)) - 1, 1, 5))
+    n_bins = int(rng.integers(1, 4)) if rng.random() < 0.5 else 0
     counts = fit_budget(
         4,
-        {"shelves": k, "base": _BASE_PARTS[base]},
-        [("shelves", 3), ("base", 1), ("shelves", 1), ("base", 0)],
+        {"shelves": k, "base": _BASE_PARTS[base], "bins": n_bins},
+        [("bins", 0), ("shelves", 3), ("base", 1), ("shelves", 1), ("base", 0)],
         max_parts,
     )
     body = _body(b, rng, c, _BASE_OF_COUNT[counts["base"]], back=False)
-    _shelves(b, c, body, counts["shelves"], 0.0, body.z_lo - c.t / 2, body.z_hi + c.t / 2)
-    b.params.update(shelves=counts["shelves"])
+    z0, z1 = body.z_lo - c.t / 2, body.z_hi + c.t / 2
+    n = counts["shelves"]
+    shelves = _shelves(b, c, body, n, 0.0, z0, z1)
+    if counts["bins"]:
+        # Baskets on the bottom and the shelves (every level is as high and as deep).
+        step = (z1 - z0) / (n + 1)
+        floors = [body.bottom, *shelves]
+        cells = [(f, 0.0, (body.y_back - c.D / 2) / 2, z0 + j * step + c.t / 2) for j, f in enumerate(floors)]
+        bins(
+            b, rng, cells, counts["bins"], (2 * body.x_in, body.y_back + c.D / 2, step - c.t), c.clear, c.tmin
+        )
+    b.params.update(shelves=n, bins=counts["bins"])
     return b
 
 
@@ -169,8 +191,19 @@ def bookcase(rng: np.random.Generator, max_parts: int) -> Builder:
     body = _body(b, rng, c, _BASE_OF_COUNT[counts["base"]], back=True)
     # Flush shelves are the bottom's twin; set-back ones differ from it clearly (not by a grouping tolerance).
     setback = rng.uniform(0.03, 0.06) if rng.random() < 0.5 else 0.0
-    _shelves(b, c, body, counts["shelves"], setback, body.z_lo - c.t / 2, body.z_hi + c.t / 2)
-    b.params.update(shelves=counts["shelves"])
+    z0, z1 = body.z_lo - c.t / 2, body.z_hi + c.t / 2
+    n = counts["shelves"]
+    shelves = _shelves(b, c, body, n, setback, z0, z1)
+    n_bins = min(int(rng.integers(1, 4)), max_parts - len(b)) if rng.random() < 0.4 else 0
+    if n_bins > 0:
+        # Baskets on the shelves (the bottom is the shelves' twin only without a set-back).
+        step = (z1 - z0) / (n + 1)
+        depth = body.y_back + c.D / 2 - setback
+        cells = [
+            (f, 0.0, body.y_back - depth / 2, z0 + (j + 1) * step + c.t / 2) for j, f in enumerate(shelves)
+        ]
+        bins(b, rng, cells, n_bins, (2 * body.x_in, depth, step - c.t), c.clear, c.tmin)
+    b.params.update(shelves=n, bins=max(n_bins, 0))
     return b
 
 
@@ -237,23 +270,36 @@ def drawers(rng: np.random.Generator, max_parts: int) -> Builder:
     tf = max(rng.uniform(0.016, 0.025), c.tmin)
     g = c.clear
     hw = rng.uniform(0.1, 0.25) * c.W
-    hd, hh = max(rng.uniform(0.02, 0.03), c.tmin), max(rng.uniform(0.02, 0.03), c.tmin)
-    handle = prim.box((hw, hd, hh))
+    bar = max(rng.uniform(0.009, 0.014), 0.8 * c.tmin)
+    hd = max(rng.uniform(0.025, 0.035), 1.6 * bar)
+    handle = shapes.bar_handle(hw, hd, bar)
+    wall = max(rng.uniform(0.008, 0.012), c.tmin / 2)
+    shaker = rng.random() < 0.5
     below = body.bottom
     z = body.z_lo
     for j in range(k):
         hj = heights[j]
         box_h = hj - g
-        drawer = prim.box((2 * (body.x_in - g), depth - g, box_h))
+        drawer = solids.open_box((2 * (body.x_in - g), depth - g, box_h), wall)
         box_idx = b.add(
             drawer, "drawer_box", at=(0, -c.D / 2 + (depth - g) / 2, z + box_h / 2), joins=[below]
         )
         # The opening z..z+hj less a clear gap at both ends: the panels above and below stay visible.
         z0, z1 = z + g, z + hj - g
-        front = prim.box((c.W - c.t, tf, z1 - z0))
+        border = min(rng.uniform(0.03, 0.06), 0.3 * (z1 - z0))
+        front = (
+            shapes.recessed_panel(c.W - c.t, tf, z1 - z0, border, 0.4 * tf)
+            if shaker
+            else prim.box((c.W - c.t, tf, z1 - z0))
+        )
         f = b.add(front, "drawer_front", at=(0, -c.D / 2 - tf / 2, 0.5 * (z0 + z1)), joins=[box_idx])
         if handles:
-            b.add(handle, "handle", at=(0, -c.D / 2 - tf - hd / 2, 0.5 * (z0 + z1)), joins=[f])
+            b.add(
+                handle,
+                "handle",
+                at=(0, -c.D / 2 - tf + (0.4 * tf if shaker else 0.0), 0.5 * (z0 + z1)),
+                joins=[f],
+            )
         b.join_flush(f, body.sides)
         if j < k - 1:
             yd = -c.D / 2 + (depth - c.clear) / 2
@@ -350,12 +396,23 @@ def cube_grid(rng: np.random.Generator, max_parts: int) -> Builder:
         walls.append(b.add(divider, "divider", at=(x, yc, hf + h / 2), joins=[bottom, top]))
     walls.append(sides[1])
     shelf = prim.box((cw, body_d, t))
+    cells = []
     for j in range(nc):
         x = -w2 + t + j * (cw + t) + cw / 2
+        cells.append((bottom, x, yc, hf + t))
         for i in range(1, nr):
             z = hf + t + i * rh + (i - 1) * t + t / 2
-            b.add(shelf, "shelf", at=(x, yc, z), joins=[walls[j], walls[j + 1]])
+            cells.append(
+                (b.add(shelf, "shelf", at=(x, yc, z), joins=[walls[j], walls[j + 1]]), x, yc, z + t / 2)
+            )
     frame = list(range(len(b)))
+    n_bins = (
+        min(int(rng.integers(1, nc * nr + 1)), max_parts - len(b) - back - 4 * feet)
+        if rng.random() < 0.5
+        else 0
+    )
+    if n_bins > 0:
+        bins(b, rng, cells, n_bins, (cw, body_d, rh), c.clear, c.tmin)
     if back:
         bk = b.add(prim.box((c.W, tb, h)), "back", at=(0, c.D / 2 - tb / 2, hf + h / 2))
         b.join_flush(bk, frame)
@@ -369,7 +426,7 @@ def cube_grid(rng: np.random.Generator, max_parts: int) -> Builder:
             for sx in (-1, 1):
                 f = b.add(foot, "foot", at=(sx * (w2 - fw / 2), yc + sy * yf, hf / 2))
                 b.join_flush(f, [bottom, *sides])
-    b.params.update(columns=nc, rows=nr, back=back, feet=feet)
+    b.params.update(columns=nc, rows=nr, back=back, feet=feet, bins=max(n_bins, 0))
     return b
 
 
@@ -391,7 +448,10 @@ def chest(rng: np.random.Generator, max_parts: int) -> Builder:
     corner = rng.uniform(0.01, 0.04) if rng.random() < 0.4 else 0.0
     hf = rng.uniform(0.04, 0.1) if counts["feet"] else 0.0
     hb = c.H - lt - hf
-    body = b.add(slab(c.W, c.D, hb, corner), "body", at=(0, 0, hf + hb / 2))
+    # Hollow: the body is a box open at the top, closed by the lid.
+    w = max(rng.uniform(0.015, 0.022), c.tmin)
+    inner = slab(c.W - 2 * w, c.D - 2 * w, hb, corner - w if corner > w else 0.0).transformed(None, (0, 0, w))
+    body = b.add(solids.difference(slab(c.W, c.D, hb, corner), inner), "body", at=(0, 0, hf + hb / 2))
     b.add(
         slab(c.W + 2 * ol, c.D + 2 * ol, lt, corner + ol if corner else 0.0),
         "lid",
@@ -404,14 +464,15 @@ def chest(rng: np.random.Generator, max_parts: int) -> Builder:
         shape = prim.box((fw, fw, hf)) if rng.random() < 0.5 else prim.cylinder(fw / 2, hf, 16)
         four(b, shape, "foot", c.W / 2 - inset - fw / 2, c.D / 2 - inset - fw / 2, hf / 2, [body])
     if counts["handles"]:
-        hd, hh = max(rng.uniform(0.02, 0.035), c.tmin), max(rng.uniform(0.02, 0.04), c.tmin)
+        bar = max(rng.uniform(0.01, 0.016), 0.8 * c.tmin)
+        hd, hh = max(rng.uniform(0.025, 0.035), 1.6 * bar), 2.4 * bar
         hw = min(rng.uniform(0.08, 0.16), 0.18 * c.W)
         zh = c.H - lt - rng.uniform(0.06, 0.12) - hh / 2
-        handle = prim.box((hw, hd, hh))
+        handle = shapes.bar_handle(hw, hd, bar)
         # A pair stands in from the ends, on the flat of the front (clear of rounded corners).
         xh = c.W / 2 - corner - rng.uniform(0.08, 0.15) * c.W - hw / 2
         for x in [0.0] if counts["handles"] == 1 else [-xh, xh]:
-            b.add(handle, "handle", at=(x, -c.D / 2 - hd / 2, zh), joins=[body])
+            b.add(handle, "handle", at=(x, -c.D / 2, zh), joins=[body])
     b.params.update(feet=bool(counts["feet"]), handles=counts["handles"])
     return b
 

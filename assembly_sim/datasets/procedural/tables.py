@@ -44,7 +44,9 @@ def table_dims(
     return Table(W, D, H, max(rng.uniform(0.025, 0.045), tmin), tmin, tmin)
 
 
-def add_top(b: Builder, rng: np.random.Generator, c: Table, style: str, max_corner: float) -> tuple[int, float]:
+def add_top(
+    b: Builder, rng: np.random.Generator, c: Table, style: str, max_corner: float
+) -> tuple[int, float]:
     corner = rng.uniform(0.03, max_corner) if style == "rounded" else 0.0
     return b.add(slab(c.W, c.D, c.tt, corner), "top", at=(0, 0, c.H - c.tt / 2)), corner
 
@@ -86,7 +88,13 @@ def _aprons(
 
 
 def _leg_frames(
-    b: Builder, c: Table, leg: prim.Mesh, x: float, y: float, ld: float, bars: list[prim.Mesh],
+    b: Builder,
+    c: Table,
+    leg: prim.Mesh,
+    x: float,
+    y: float,
+    ld: float,
+    bars: list[prim.Mesh],
 ) -> list[int]:
     """Two side frames at ``x = +-x``, each a front and a back leg (``y = +-y``) joined by ``bars``
     (drawn for the right frame, relative to its legs' axis) into one part, as tables come.
@@ -132,12 +140,14 @@ def apron(rng: np.random.Generator, max_parts: int) -> Builder:
     straight = ah + rng.uniform(0.01, 0.03)
     leg = leg_shape(style, lw, lw, h, taper=rng.uniform(0.55, 0.8), straight=straight)
     x, y = c.W / 2 - ov - lw / 2, c.D / 2 - ov - lw / 2
-    if rng.random() < 0.5:
+    if rng.random() < 0.6:
         side = prim.box((at, 2 * y, ah), center=(lw / 2 - ai - at / 2, 0, h - ah / 2))
         fl, fr, bl, br = _leg_frames(b, c, leg, x, y, lw, [side])
         across = prim.box((2 * x - lw, at, ah))
         yo = y + lw / 2 - ai - at / 2
-        parts = [fl, fr] + [b.add(across, "apron", at=(0, sy * yo, h - ah / 2), joins=[fl, fr]) for sy in (-1, 1)]
+        parts = [fl, fr] + [
+            b.add(across, "apron", at=(0, sy * yo, h - ah / 2), joins=[fl, fr]) for sy in (-1, 1)
+        ]
     else:
         legs = four(b, leg, "leg", x, y, h / 2, [])
         parts = legs + _aprons(b, c, legs, x, y, lw, lw, at, ai, ah)
@@ -183,13 +193,15 @@ def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
     if counts["top"] < 2:
         top_style = "box" if top_style == "planks" else top_style
     tops = (
-        _planks(b, c, counts["top"]) if top_style == "planks" else [add_top(b, rng, c, top_style, max_corner)[0]]
+        _planks(b, c, counts["top"])
+        if top_style == "planks"
+        else [add_top(b, rng, c, top_style, max_corner)[0]]
     )
     h = c.H - c.tt
     sw = min(max(lw * rng.uniform(0.5, 0.8), c.tmin), lw)
     sh = max(rng.uniform(0.02, 0.035), c.tmin)
     zs = max(rng.uniform(0.1, 0.22) * h, 0.06)
-    if rng.random() < 0.5:
+    if rng.random() < 0.6:
         # Legs, side stretcher (and side apron) welded or glued into two side frames.
         bars = [prim.box((sw, 2 * y, sh), center=(0, 0, zs))]
         if counts["aprons"]:
@@ -209,17 +221,20 @@ def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
         rail = prim.box((sw, 2 * y - ld, sh))
         fl, fr, bl, br = legs
         rails = [
-            b.add(rail, "stretcher", at=(sx * x, 0, zs), joins=[f, r]) for sx, f, r in ((-1, fl, bl), (1, fr, br))
+            b.add(rail, "stretcher", at=(sx * x, 0, zs), joins=[f, r])
+            for sx, f, r in ((-1, fl, bl), (1, fr, br))
         ]
     for p in parts:
         b.join_flush(p, tops)
     st = max(rng.uniform(0.018, 0.03), c.tmin)
     n = counts["shelf"]
-    if n > 1 and rng.random() < 0.5:
+    if n > 1 and rng.random() < 0.7:
         # The slats joined by battens underneath (between the rails): one concave part.
         bw, g = max(rng.uniform(0.02, 0.03), c.tmin), max(rng.uniform(0.01, 0.02), c.clear)
         xb = x - sw / 2 - g - bw / 2
-        shelf = shapes.slatted_board(2 * x + lw, shelf_y, n, c.clear, st, [-xb, xb], bw, rng.uniform(0.02, 0.035))
+        shelf = shapes.slatted_board(
+            2 * x + lw, shelf_y, n, c.clear, st, [-xb, xb], bw, rng.uniform(0.02, 0.035)
+        )
         b.add(shelf, "shelf", at=(0, 0, zs + sh / 2 + st), joins=rails)
         b.params.update(top=top_style, aprons=bool(counts["aprons"]), shelf_slats=n, shelf="one_piece")
         return b
@@ -254,12 +269,15 @@ def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
     upright = prim.box((uw, ud, uh))
     bearer = prim.box((fw, c.D * rng.uniform(0.6, 0.85), bh)) if counts["bearers"] else None
     ups = []
-    one_piece = rng.random() < 0.5
+    one_piece = rng.random() < 0.65
     if one_piece:
         # Each end one part: the upright reaches halfway into the foot (and the bearer), so the
         # union is one solid.
         z0, z1 = fh / 2, fh + uh + (bh / 2 if bearer is not None else 0.0)
-        parts = [foot.transformed(None, (0, 0, fh / 2)), prim.box((uw, ud, z1 - z0), center=(0, 0, (z0 + z1) / 2))]
+        parts = [
+            foot.transformed(None, (0, 0, fh / 2)),
+            prim.box((uw, ud, z1 - z0), center=(0, 0, (z0 + z1) / 2)),
+        ]
         if bearer is not None:
             parts.append(bearer.transformed(None, (0, 0, fh + uh + bh / 2)))
         end = solids.union(*parts)
@@ -303,7 +321,7 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     counts = fit_budget(3, {"cross": 2 * cross, "plate": int(plate)}, [("plate", 0), ("cross", 0)], max_parts)
     rb = min(c.W, c.D) * rng.uniform(0.3, 0.42)
     rc = max(rng.uniform(0.035, 0.07), c.tmin)
-    star = counts["cross"] and rng.random() < 0.5
+    star = counts["cross"] and rng.random() < 0.6
     if star:
         fw = max(rng.uniform(0.05, 0.08), c.tmin)
         hb = max(rng.uniform(0.03, 0.05), c.tmin)
@@ -323,7 +341,11 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
         feet = []
     pt = max(rng.uniform(0.02, 0.035), c.tmin) if counts["plate"] else 0.0
     ch = h - hb - pt
-    col = shapes.turned_leg(rc, ch, int(rng.integers(0, 3)), 24) if rng.random() < 0.4 else prim.cylinder(rc, ch, 24)
+    col = (
+        shapes.turned_leg(rc, ch, int(rng.integers(0, 3)), 24)
+        if rng.random() < 0.6
+        else prim.cylinder(rc, ch, 24)
+    )
     column = b.add(col, "column", at=(0, 0, hb + ch / 2), joins=[base, *feet])
     if counts["plate"]:
         size = min(c.W, c.D) * rng.uniform(0.3, 0.5)
@@ -336,7 +358,9 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     else:
         b.join(column, top)
     b.params.update(
-        base="star" if star else ("cross" if counts["cross"] else "disc"), round_top=round_top, plate=bool(counts["plate"])
+        base="star" if star else ("cross" if counts["cross"] else "disc"),
+        round_top=round_top,
+        plate=bool(counts["plate"]),
     )
     return b
 
@@ -351,7 +375,11 @@ def round_top(rng: np.random.Generator, max_parts: int) -> Builder:
         1, {"legs": n, "stretch": (n + 1) * stretch}, [("stretch", 0), ("legs", 3)], max_parts
     )
     n = counts["legs"]
-    style = "box" if counts["stretch"] else str(rng.choice(["round", "turned", "box", "tapered"]))
+    style = (
+        "box"
+        if counts["stretch"]
+        else str(rng.choice(["round", "turned", "box", "tapered"], p=[0.2, 0.4, 0.2, 0.2]))
+    )
     R = c.W / 2
     top = b.add(prim.cylinder(R, c.tt, 48), "top", at=(0, 0, c.H - c.tt / 2))
     rho = rng.uniform(0.55, 0.72) * R
@@ -376,14 +404,25 @@ def round_top(rng: np.random.Generator, max_parts: int) -> Builder:
         hh = sh + rng.uniform(0.02, 0.05)
         zs = rng.uniform(0.15, 0.3) * h
         ls = rho - lr / 2 - ah
-        hub = b.add(
-            prim.prism(
-                prim.regular_polygon(2 * n, apothem=ah, normal_angle=theta0), zs - hh / 2, zs + hh / 2
-            ),
-            "hub",
+        hub_shape = prim.prism(
+            prim.regular_polygon(2 * n, apothem=ah, normal_angle=theta0), zs - hh / 2, zs + hh / 2
         )
+        if rng.random() < 0.5:
+            # Hub and bars in one piece (each bar reaches into the hub).
+            bars = [
+                prim.box((ls + ah / 2, sw, sh)).transformed(
+                    prim.rotation_z(t),
+                    ((ah / 2 + ls / 2 + ah / 4) * np.cos(t), (ah / 2 + ls / 2 + ah / 4) * np.sin(t), zs),
+                )
+                for t in angles
+            ]
+            b.add(solids.union(hub_shape, *bars), "stretcher_star", joins=legs)
+            pairs = []
+        else:
+            pairs = list(zip(angles, legs, strict=True))
+        hub = b.add(hub_shape, "hub") if pairs else -1
         bar = prim.box((ls, sw, sh))
-        for t, lg in zip(angles, legs, strict=True):
+        for t, lg in pairs:
             r = ah + ls / 2
             b.add(
                 bar,

@@ -30,6 +30,8 @@ def leg_frames(rng: np.random.Generator, max_parts: int) -> Builder:
     h = c.H - c.tt
     fd = c.D - 2 * rng.uniform(0.02, 0.08)
     tube = rng.random() < 0.45
+    if tube and link == "stretcher" and max_parts < 5:
+        link = "beam"
     if tube:
         tw = max(rng.uniform(0.03, 0.05), c.tmin)
         corner = rng.uniform(0.15, 0.3)
@@ -66,8 +68,12 @@ def leg_frames(rng: np.random.Generator, max_parts: int) -> Builder:
     elif link == "stretcher":
         # Between the frames' lower rails (a foot rail on the floor, or a rail higher up).
         bh = 0.8 * (band[1] - band[0])
-        b.add(prim.box((inner, max(rng.uniform(0.025, 0.04), c.tmin), bh)), "stretcher",
-              at=(0, 0, 0.5 * (band[0] + band[1])), joins=frames)
+        b.add(
+            prim.box((inner, max(rng.uniform(0.025, 0.04), c.tmin), bh)),
+            "stretcher",
+            at=(0, 0, 0.5 * (band[0] + band[1])),
+            joins=frames,
+        )
     b.params.update(frame="tube" if tube else "ring", link=link)
     return b
 
@@ -86,8 +92,9 @@ def x_frames(rng: np.random.Generator, max_parts: int) -> Builder:
     foot = c.D * rng.uniform(0.33, 0.44)
     top_u = foot * rng.uniform(0.75, 1.0)
     xe = c.W / 2 - rng.uniform(0.08, 0.2) - ft / 2
-    frames = side_frames(b, solids.profile(shapes.x_frame(foot, top_u, h, lw), ft, "yz"), xe, "x_frame",
-                         joins=(top,))
+    frames = side_frames(
+        b, solids.profile(shapes.x_frame(foot, top_u, h, lw), ft, "yz"), xe, "x_frame", joins=(top,)
+    )
     slope = (foot + top_u) / h
     sh = min(max(rng.uniform(0.04, 0.06), c.tmin), 0.9 * lw / (1 + slope))
     b.add(prim.box((2 * xe - ft, sh, sh)), "stretcher", at=(0, 0, h * foot / (foot + top_u)), joins=frames)
@@ -106,7 +113,7 @@ def bent(rng: np.random.Generator, max_parts: int) -> Builder:
     t = max(rng.uniform(0.012, 0.025), c.tmin)
     r = t / 2 + rng.uniform(0.01, 0.06)
     u = c.W / 2 - t / 2
-    c_shape = rng.random() < 0.35
+    c_shape = rng.random() < 0.35 and max_parts >= 3
     if c_shape:
         path = np.array([[-u, t / 2], [u, t / 2], [u, c.H - t / 2], [-u, c.H - t / 2]])
     else:
@@ -122,11 +129,19 @@ def bent(rng: np.random.Generator, max_parts: int) -> Builder:
     if c_shape:
         # A shelf between the side and a short post standing on the foot, clear of the open end.
         pw = max(rng.uniform(0.02, 0.035), c.tmin)
-        post = b.add(prim.box((pw, sd, zs[0] - t)), "post", at=(-u + t / 2 + pw / 2 + 0.02, 0, t + (zs[0] - t) / 2),
-                     joins=[panel])
+        post = b.add(
+            prim.box((pw, sd, zs[0] - t)),
+            "post",
+            at=(-u + t / 2 + pw / 2 + 0.02, 0, t + (zs[0] - t) / 2),
+            joins=[panel],
+        )
         x0 = -u + t / 2 + 0.02
-        b.add(prim.box((u - t / 2 - x0, sd, st)), "shelf", at=(0.5 * (x0 + u - t / 2), 0, zs[0] + st / 2),
-              joins=[panel, post])
+        b.add(
+            prim.box((u - t / 2 - x0, sd, st)),
+            "shelf",
+            at=(0.5 * (x0 + u - t / 2), 0, zs[0] + st / 2),
+            joins=[panel, post],
+        )
     else:
         shelf = prim.box((inner, sd, st))
         for z in zs:
@@ -138,7 +153,7 @@ def bent(rng: np.random.Generator, max_parts: int) -> Builder:
 def apron_frame(rng: np.random.Generator, max_parts: int) -> Builder:
     """Legs (often turned) under an apron frame in one part: a rectangular frame under a
     rectangular top, or an annulus under a round top."""
-    round_top = rng.random() < 0.35
+    round_top = rng.random() < 0.35 or max_parts < 6
     c = table_dims(rng, width=(0.7, 1.6), round_top=round_top)
     b = Builder()
     n = 3 if round_top and rng.random() < 0.4 else 4
@@ -160,15 +175,22 @@ def apron_frame(rng: np.random.Generator, max_parts: int) -> Builder:
         rho = ro - rw / 2
         for k in range(n):
             th = np.pi / 2 + 2 * np.pi * k / n
-            b.add(leg, "leg", at=(rho * np.cos(th), rho * np.sin(th), (h - ah) / 2), rotation=prim.rotation_z(th),
-                  joins=[ring])
+            b.add(
+                leg,
+                "leg",
+                at=(rho * np.cos(th), rho * np.sin(th), (h - ah) / 2),
+                rotation=prim.rotation_z(th),
+                joins=[ring],
+            )
     else:
         top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.12, 0.3 * c.D))
         ov = rng.uniform(0.03, 0.1)
         lr, dr = c.W - 2 * ov, c.D - 2 * ov
         outline = solids.rectangle_ring(-lr / 2, -dr / 2, lr / 2, dr / 2)
         hole = solids.rectangle_ring(-lr / 2 + rw, -dr / 2 + rw, lr / 2 - rw, dr / 2 - rw)
-        ring = b.add(solids.profile(outline, ah, "xy", [hole]), "apron_frame", at=(0, 0, h - ah / 2), joins=[top])
+        ring = b.add(
+            solids.profile(outline, ah, "xy", [hole]), "apron_frame", at=(0, 0, h - ah / 2), joins=[top]
+        )
         x, y = lr / 2 - rw / 2, dr / 2 - rw / 2
         for sy in (-1, 1):
             for sx in (-1, 1):
