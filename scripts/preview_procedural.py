@@ -57,7 +57,7 @@ def main() -> None:
                 ax.set_ylabel(t, fontsize=10)
         fig.tight_layout()
         path = os.path.join(args.out, f"{cat}.png")
-        fig.savefig(path, dpi=100)
+        fig.savefig(path, dpi=80)
         plt.close(fig)
         print(path)
 
