@@ -65,7 +65,7 @@ def run_demo(
         timings[name] = round(time.perf_counter() - t, 2)
         return result
 
-    _stage(1, f"generating {count} chairs, tables and storage units")
+    _stage(1, f"generating {count} of each category ({', '.join(CATEGORIES)})")
     timed("generate", lambda: generate_dataset(data, CATEGORIES, count, seed, progress=progress))
     _stage(2, "rendering their instruction manuals")
     timed("render", lambda: render_dataset(data, progress=progress))

@@ -1,14 +1,23 @@
-"""Procedural furniture: the project's built-in dataset, in the spirit of PartNet level 3.
+"""Procedural furniture: the project's built-in dataset, parts as real products come.
 
-Chairs, tables and storage furniture are built from closed primitives by structurally different
-templates with randomised dimensions and part counts. Ground truth is physically sensible by
+Chairs, tables, storage furniture, benches and desks are built by 10 or 11 structurally
+different templates per category with randomised dimensions and part counts, from closed
+primitives (:mod:`assembly_sim.geometry.primitives`) and concave closed solids
+(:mod:`assembly_sim.geometry.solids`, :mod:`~assembly_sim.datasets.procedural.shapes`): side
+frames of legs and rails in one piece, slatted boards, slab ends with arches and windows, bent
+tubes, shells, open drawer boxes, turned legs. Ground truth is physically sensible by
 construction: joints are flush face-to-face contacts (gap 0), parts never overlap, the whole is
 connected and stands on the floor with its centre of mass over the parts that touch it.
 Equivalent parts (legs, slats, doors) are one canonical mesh placed several times.
 
+Templates live in one module per kind: ``chairs`` (legged chairs), ``chairs_bases`` (sled,
+swivel, lounge), ``chairs_frames`` (side frames, shells, cantilevers, stools), ``tables`` and
+``tables_more``, ``storage`` and ``storage_more``, ``benches`` and ``benches_more``, ``desks``
+and ``desks_more``.
+
 >>> asm = generate("chair", 42)            # doctest: +SKIP
 >>> asm.id, asm.metadata["template"]        # doctest: +SKIP
-('chair_000042', 'stretcher')
+('chair_000042', 'four_leg')
 
 Everything is deterministic for a given ``(category, seed, max_parts, template)``.
 """

@@ -37,7 +37,7 @@ class Design:
     """A furniture before the dataset conventions are applied.
 
     Attributes:
-        category: ``"chair"``, ``"table"`` or ``"storage"``.
+        category: one of :data:`~assembly_sim.datasets.procedural.CATEGORIES`.
         template: template name.
         seed: the generator seed.
         meshes: per part world-frame ``(vertices (V, 3), faces (F, 3))`` in metres.
