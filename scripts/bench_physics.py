@@ -11,8 +11,8 @@ for the whole judge).
 ``--real DIR`` instead times the whole CLI on real products (a parts tree such as
 ``../shared/data/ikea-parts``), one product at a time: ``assembly-sim evaluate PRODUCT
 --predictions noisy:0.01 --workers 2`` with an empty hull cache (cold), then again with the
-cache it filled (warm); ground truth and prediction are judged. Targets: cold at most 15 s,
-warm at most 1.5 s a product.
+cache it filled (warm); then every product in one warm run, per product. Ground truth and
+prediction are judged. Targets: cold at most 15 s a product, warm at most 1.5 s a product.
 
     python scripts/bench_physics.py --real ../shared/data/ikea-parts
 
@@ -141,8 +141,18 @@ def _bench_real(args: argparse.Namespace) -> None:
             warm.append(times[1])
             n = sum(1 for _ in product.glob("*.obj"))
             print(f"{ids[str(product)][:20]:20s} {n:5d} {times[0]:7.2f} {times[1]:7.2f}", flush=True)
-    print(f"cold: median {statistics.median(cold):.2f} s, max {max(cold):.2f} s; "
-          f"warm: median {statistics.median(warm):.2f} s, max {max(warm):.2f} s (whole CLI, 2 workers)")
+        # The whole tree in one run, warm: what a product costs once the CLI and its workers run.
+        shared = Path(tmp) / "shared"
+        for run in ("fill", "warm"):
+            cmd = [*exe, "evaluate", str(root), "--predictions", "noisy:0.01", "--workers", "2",
+                   "--out", str(Path(tmp) / f"tree_{run}"), "--cache", str(shared), "--no-progress"]
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            whole = time.perf_counter() - t
+    print(f"one product a run: cold median {statistics.median(cold):.2f} s, max {max(cold):.2f} s; "
+          f"warm median {statistics.median(warm):.2f} s, max {max(warm):.2f} s "
+          "(whole CLI, 2 workers, start-up included)")
+    print(f"all {len(products)} in one warm run: {whole:.1f} s, {whole / len(products):.2f} s a product")
 
 
 def _solver_study(cache: HullCache, sigma: float) -> None:
