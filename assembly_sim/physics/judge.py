@@ -261,6 +261,9 @@ class Judge:
             v.free_truncated = bool(not cfg.settle_to_end and not free.stable)
 
 
+UPWARD_SAMPLES = 500
+
+
 def _stands(masses: np.ndarray, coms: np.ndarray, footprint: list[np.ndarray]) -> bool:
     """Whether a rigid body of parts (``masses`` ``(k,)``, ``coms`` ``(k, 3)``) resting on the floor
     at the points ``footprint`` has its centre of mass strictly over their convex hull."""
@@ -291,11 +294,14 @@ def _upward_surface(s: PartSurface, rot: np.ndarray, t: np.ndarray, eps: float) 
     cand = (nz >= _COS if s.closed else np.abs(nz) >= _COS) & (s.areas > 0.0)
     if not cand.any():
         return 0.0, rot @ s.com + t
-    pts = s.points[cand]
+    pick = np.flatnonzero(cand)
+    if not s.closed:  # the inside test is what costs: a few hundred samples place the load as well
+        pick = pick[::max(1, len(pick) // UPWARD_SAMPLES)]
+    pts = s.points[pick]
     up = np.ones(len(pts), dtype=bool) if s.closed else ~s.inside(pts + eps * rot[2])  # rot[2]: world up
     if not up.any():
         return 0.0, rot @ s.com + t
-    areas = s.areas[cand][up]
+    areas = s.areas[pick][up] * (s.areas[cand].sum() / max(s.areas[pick].sum(), 1e-30))
     centroid = np.average(pts[up], axis=0, weights=areas)
     return float(areas.sum()), rot @ centroid + t
 

@@ -7,8 +7,11 @@ other part's canonical frame (one rigid transform of the samples, no mesh is mov
 - **Penetration depth**: the largest distance to the other surface of a sample that lies inside
   it (winding number ``|w| > 0.5``), both ways. Flush faces give ~0.
 - **Overlap volume**: exact (manifold3d boolean intersection) when both meshes are closed;
-  otherwise the inside-both fraction of a stratified point set in the overlap of the two boxes
-  (generalised winding numbers), only computed when some sample is inside the other surface.
+  otherwise the inside-both fraction of a stratified point set (10^3) in the overlap of the two
+  boxes (generalised winding numbers), only computed when some sample is inside the other surface.
+
+libigl rebuilds its trees on every call (about 70 ms for a 26 000-face real part), so the distance
+and inside queries of every pair are batched, one call per surface.
   As a fraction of the smaller part's volume.
 - **Contact**: samples within ``contact_distance`` of the other surface. Those whose face is
   parallel to the other surface at the nearest point (within ``CONTACT_ANGLE_DEG``), plus those
@@ -36,7 +39,7 @@ CONTACT_ANGLE_DEG = 20.0
 # winding number says (it is 0.5 on the surface itself, so its sign there is noise).
 FLUSH_DISTANCE = 1e-6
 CONTACT_POINTS_PER_PATCH = 8  # per side of a contact, for support and for the joint
-VOLUME_GRID = 20
+VOLUME_GRID = 10
 _COS = float(np.cos(np.radians(CONTACT_ANGLE_DEG)))
 
 
@@ -133,16 +136,35 @@ class _Side:
     push: np.ndarray  # (S, 3) world direction in which b pushes a at the sample
 
 
-def _side(
-    sa: PartSurface, ra: np.ndarray, ta: np.ndarray,
-    sb: PartSurface, rb: np.ndarray, tb: np.ndarray, grow: float,
-) -> _Side:
-    local = sa.points @ (rb.T @ ra).T + rb.T @ (ta - tb)  # a's samples in b's canonical frame
+def _near(sa: PartSurface, ra: np.ndarray, ta: np.ndarray, sb: PartSurface, rb: np.ndarray, tb: np.ndarray,
+          grow: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of ``a``'s samples inside ``b``'s box grown by ``grow``, and those samples in ``b``'s
+    canonical frame."""
+    local = sa.points @ (rb.T @ ra).T + rb.T @ (ta - tb)
     near = np.flatnonzero(np.all((local >= sb.lo - grow) & (local <= sb.hi + grow), axis=1))
-    q = local[near]
+    return near, local[near]
+
+
+def _batched(surface: PartSurface, chunks: list[np.ndarray]) -> list[tuple]:
+    """Distance, nearest face and inside flag of each chunk of query points ``(Q, 3)`` (canonical
+    frame): one call per surface, since libigl rebuilds its trees on every call (about 70 ms for
+    a 26 000-face part)."""
+    sizes = [len(c) for c in chunks]
+    q = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+    d, face = surface.distances(q)
+    ins = surface.inside(q) if len(q) else np.zeros(0, dtype=bool)
+    out, start = [], 0
+    for n in sizes:
+        out.append((d[start:start + n], face[start:start + n], ins[start:start + n]))
+        start += n
+    return out
+
+
+def _side(sa: PartSurface, ra: np.ndarray, ta: np.ndarray, sb: PartSurface, rb: np.ndarray, tb: np.ndarray,
+          grow: float, near: np.ndarray, q: np.ndarray, d: np.ndarray, face: np.ndarray,
+          ins: np.ndarray) -> _Side:
     world = q @ rb.T + tb
-    d, face = sb.distances(q)
-    inside = sb.inside(q) & (d > FLUSH_DISTANCE) if len(q) else np.zeros(0, dtype=bool)
+    inside = ins & (d > FLUSH_DISTANCE)
     nb = sb.face_normals()[face] @ rb.T  # world normals of b at the nearest points
     na = sa.normals[near] @ ra.T
     parallel = (d <= grow) & (np.abs(np.einsum("ij,ij->i", na, nb)) >= _COS)
@@ -153,66 +175,87 @@ def _side(
     return _Side(world, sa.areas[near], d, inside, parallel, push)
 
 
-def _overlap_volume(
-    si: PartSurface, ri: np.ndarray, ti: np.ndarray, sj: PartSurface, rj: np.ndarray, tj: np.ndarray
-) -> float:
-    """Intersection volume of two posed closed-or-open surfaces (see the module docstring)."""
-    rel_r = rj.T @ ri  # i's canonical frame -> j's
-    rel_t = rj.T @ (ti - tj)
-    if si.closed and sj.closed:
-        import manifold3d
+def _solid_overlap(si: PartSurface, sj: PartSurface, rel_r: np.ndarray, rel_t: np.ndarray) -> float | None:
+    """Exact intersection volume of two closed surfaces (``i`` moved into ``j``'s frame), or None."""
+    import manifold3d
 
-        def solid(s: PartSurface) -> manifold3d.Manifold:
-            mesh = manifold3d.Mesh(vert_properties=s.vertices.astype(np.float32),
-                                   tri_verts=s.faces.astype(np.uint32))
-            return manifold3d.Manifold(mesh)
+    def solid(s: PartSurface) -> manifold3d.Manifold:
+        return manifold3d.Manifold(manifold3d.Mesh(vert_properties=s.vertices.astype(np.float32),
+                                                   tri_verts=s.faces.astype(np.uint32)))
 
-        a, b = solid(si), solid(sj)
-        if a.status() == manifold3d.Error.NoError and b.status() == manifold3d.Error.NoError:
-            moved = a.transform(np.column_stack([rel_r, rel_t]))
-            return float(max((moved ^ b).volume(), 0.0))
+    a, b = solid(si), solid(sj)
+    if a.status() != manifold3d.Error.NoError or b.status() != manifold3d.Error.NoError:
+        return None
+    return float(max((a.transform(np.column_stack([rel_r, rel_t])) ^ b).volume(), 0.0))
+
+
+def _overlap_grid(si: PartSurface, sj: PartSurface, rel_r: np.ndarray, rel_t: np.ndarray):
+    """The stratified points (``j``'s frame) in the overlap of the two boxes, and its volume."""
     corners = np.array([[x, y, z] for x in (si.lo[0], si.hi[0]) for y in (si.lo[1], si.hi[1])
                         for z in (si.lo[2], si.hi[2])]) @ rel_r.T + rel_t
     lo = np.maximum(corners.min(axis=0), sj.lo)
     hi = np.minimum(corners.max(axis=0), sj.hi)
     if np.any(hi <= lo):
-        return 0.0
+        return np.zeros((0, 3)), 0.0
     k = VOLUME_GRID
     cells = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
     offset = np.random.default_rng(0).random(cells.shape)
-    pts = lo + (cells + offset) / k * (hi - lo)
-    in_j = sj.inside(pts)
-    if not in_j.any():
-        return 0.0
-    in_i = np.zeros(len(pts), dtype=bool)
-    in_i[in_j] = si.inside((pts[in_j] - rel_t) @ rel_r)
-    return float(np.prod(hi - lo) * in_i.mean())
+    return lo + (cells + offset) / k * (hi - lo), float(np.prod(hi - lo))
 
 
-def pair_geometry(
-    si: PartSurface, pose_i: np.ndarray, sj: PartSurface, pose_j: np.ndarray,
-    contact_distance: float, with_volume: bool = True,
-) -> PairGeometry | None:
-    """How the surfaces of two parts posed by ``pose_i``, ``pose_j`` ``(7,)`` meet; None when they
-    are farther apart than ``contact_distance``."""
-    ri, rj = P.quat_to_matrix(pose_i[3:]), P.quat_to_matrix(pose_j[3:])
-    ti, tj = np.asarray(pose_i[:3], np.float64), np.asarray(pose_j[:3], np.float64)
-    a = _side(si, ri, ti, sj, rj, tj, contact_distance)
-    b = _side(sj, rj, tj, si, ri, ti, contact_distance)
+def _overlap_volumes(surfaces: list[PartSurface], frames: dict, pairs: list[tuple[int, int]]) -> dict:
+    """Intersection volume of each pair (see the module docstring), the open pairs' winding-number
+    tests batched per surface."""
+    out: dict[tuple[int, int], float] = {}
+    grids: dict[tuple[int, int], tuple] = {}
+    for i, j in pairs:
+        (ri, ti), (rj, tj) = frames[i], frames[j]
+        rel_r, rel_t = rj.T @ ri, rj.T @ (ti - tj)  # i's canonical frame -> j's
+        if surfaces[i].closed and surfaces[j].closed:
+            exact = _solid_overlap(surfaces[i], surfaces[j], rel_r, rel_t)
+            if exact is not None:
+                out[(i, j)] = exact
+                continue
+        pts, box = _overlap_grid(surfaces[i], surfaces[j], rel_r, rel_t)
+        grids[(i, j)] = (pts, box, rel_r, rel_t)
+    in_j = _inside_batched(surfaces, {pair: (pair[1], g[0]) for pair, g in grids.items()})
+    back = {pair: (pair[0], (g[0][in_j[pair]] - g[3]) @ g[2]) for pair, g in grids.items()}
+    in_i = _inside_batched(surfaces, back)
+    for pair, (pts, box, _, _) in grids.items():
+        out[pair] = box * float(in_i[pair].sum()) / max(len(pts), 1)
+    return out
+
+
+def _inside_batched(surfaces: list[PartSurface], queries: dict) -> dict:
+    """Per key, whether its points ``(Q, 3)`` lie inside its surface: ``{key: (part, points)}``."""
+    by_part: dict[int, list] = {}
+    for key, (part, pts) in queries.items():
+        by_part.setdefault(part, []).append((key, pts))
+    out = {}
+    for part, items in by_part.items():
+        sizes = [len(p) for _, p in items]
+        pts = np.concatenate([p for _, p in items])
+        flags = surfaces[part].inside(pts) if len(pts) else np.zeros(0, dtype=bool)
+        start = 0
+        for (key, _), n in zip(items, sizes, strict=True):
+            out[key] = flags[start:start + n]
+            start += n
+    return out
+
+
+def _geometry(a: _Side, b: _Side, contact_distance: float) -> PairGeometry | None:
+    """The pair's geometry from both sides (``a``: i's samples near j; ``b``: j's near i), its
+    overlap volume still to be measured."""
     min_distance = float(min(a.dist.min(initial=np.inf), b.dist.min(initial=np.inf)))
     if min_distance > contact_distance:
         return None
     geom = PairGeometry(min_distance=0.0 if (a.inside.any() or b.inside.any()) else min_distance)
     geom.depth = float(max(a.dist[a.inside].max(initial=0.0), b.dist[b.inside].max(initial=0.0)))
-    if with_volume and geom.depth > 0.0:
-        volume = _overlap_volume(si, ri, ti, sj, rj, tj)
-        geom.overlap_fraction = min(1.0, volume / min(si.volume, sj.volume))
     # Joined surface: face on face, or reaching into the other part (a dowel in its hole, a
     # tenon in its mortise: the overlap a real joint has).
     face_a = a.parallel | a.inside
     face_b = b.parallel | b.inside
-    area_a, area_b = float(a.areas[face_a].sum()), float(b.areas[face_b].sum())
-    geom.contact_area = min(area_a, area_b)
+    geom.contact_area = min(float(a.areas[face_a].sum()), float(b.areas[face_b].sum()))
     # Support: every sample in contact can be pushed on, in the direction of the other surface's
     # normal; b's samples push i the other way. Spread over each side separately, so a rim
     # resting on a face (an open tube's end) keeps the pushes of both sides.
@@ -230,6 +273,50 @@ def pair_geometry(
         joint_pts, joint_areas,
     )
     return geom
+
+
+def _pairs_geometry(
+    surfaces: list[PartSurface], frames: dict, pairs: list[tuple[int, int]], contact_distance: float,
+    with_volume: bool,
+) -> dict[tuple[int, int], PairGeometry]:
+    """:class:`PairGeometry` of each pair within the contact distance; the distance and inside
+    queries are batched per surface."""
+    near = {}
+    for i, j in pairs:
+        for a, b in ((i, j), (j, i)):
+            near[(a, b)] = _near(surfaces[a], *frames[a], surfaces[b], *frames[b], contact_distance)
+    results = {}
+    for part in {b for _, b in near}:
+        keys = [key for key in near if key[1] == part]
+        for key, res in zip(keys, _batched(surfaces[part], [near[key][1] for key in keys]), strict=True):
+            results[key] = res
+    out = {}
+    for i, j in pairs:
+        sides = [_side(surfaces[a], *frames[a], surfaces[b], *frames[b], contact_distance, *near[(a, b)],
+                       *results[(a, b)]) for a, b in ((i, j), (j, i))]
+        geom = _geometry(sides[0], sides[1], contact_distance)
+        if geom is not None:
+            out[(i, j)] = geom
+    if with_volume:
+        deep = [pair for pair, g in out.items() if g.depth > 0.0]
+        for pair, volume in _overlap_volumes(surfaces, frames, deep).items():
+            i, j = pair
+            out[pair].overlap_fraction = min(1.0, volume / min(surfaces[i].volume, surfaces[j].volume))
+    return out
+
+
+def _frame(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return P.quat_to_matrix(pose[3:]), np.asarray(pose[:3], np.float64)
+
+
+def pair_geometry(
+    si: PartSurface, pose_i: np.ndarray, sj: PartSurface, pose_j: np.ndarray,
+    contact_distance: float, with_volume: bool = True,
+) -> PairGeometry | None:
+    """How the surfaces of two parts posed by ``pose_i``, ``pose_j`` ``(7,)`` meet; None when they
+    are farther apart than ``contact_distance``."""
+    frames = {0: _frame(np.asarray(pose_i, np.float64)), 1: _frame(np.asarray(pose_j, np.float64))}
+    return _pairs_geometry([si, sj], frames, [(0, 1)], contact_distance, with_volume).get((0, 1))
 
 
 def ground_patch(surface: PartSurface, pose: np.ndarray, ground_distance: float) -> ContactPatch | None:
@@ -289,8 +376,7 @@ def surface_query(
         patch = ground_patch(surfaces[i], poses[i], ground_distance)
         if patch is not None:
             result.ground[i] = patch
-    for i, j in candidate_pairs(surfaces, poses, idx, contact_distance):
-        geom = pair_geometry(surfaces[i], poses[i], surfaces[j], poses[j], contact_distance, with_volume)
-        if geom is not None:
-            result.pairs[(i, j)] = geom
+    frames = {i: _frame(poses[i]) for i in idx}
+    pairs = candidate_pairs(surfaces, poses, idx, contact_distance)
+    result.pairs = _pairs_geometry(surfaces, frames, pairs, contact_distance, with_volume)
     return result
