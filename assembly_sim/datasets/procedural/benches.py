@@ -15,7 +15,7 @@ import numpy as np
 
 from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template, min_thickness
-from assembly_sim.datasets.procedural.components import four, slab
+from assembly_sim.datasets.procedural.components import board, four, slab
 from assembly_sim.geometry import primitives as prim
 from assembly_sim.geometry import solids
 
@@ -170,7 +170,7 @@ def tube(rng: np.random.Generator, max_parts: int) -> Builder:
     if style == "slats":
         add_slats(b, c.L, c.D, n, gap, st, c.H, frames)
     elif style == "board":
-        b.add(slab(c.L, c.D, st, rng.uniform(0.005, 0.02)), "seat", at=(0, 0, c.H - st / 2), joins=frames)
+        b.add(board(rng, c.L, c.D, st, 0.02), "seat", at=(0, 0, c.H - st / 2), joins=frames)
     else:
         bw = tw * rng.uniform(1.0, 1.6)
         bh = max(rng.uniform(0.02, 0.04), c.tmin)

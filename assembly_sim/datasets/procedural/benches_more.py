@@ -11,7 +11,7 @@ import numpy as np
 from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.benches import add_slats, dims, side_frames, slat_layout
 from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template
-from assembly_sim.datasets.procedural.components import four, leg_shape, slab
+from assembly_sim.datasets.procedural.components import board, four, leg_shape, slab
 from assembly_sim.geometry import primitives as prim
 from assembly_sim.geometry import solids
 
@@ -39,7 +39,7 @@ def slab_ends(rng: np.random.Generator, max_parts: int) -> Builder:
     end = shapes.arch_end(ed, he, ed * rng.uniform(0.5, 0.8), rise)
     xe = c.L / 2 - rng.uniform(0.04, 0.18) - et / 2
     ends = side_frames(b, solids.profile(end, et, "yz"), xe, "end")
-    seat = b.add(slab(c.L, c.D, st, rng.uniform(0.0, 0.02)), "seat", at=(0, 0, c.H - st / 2), joins=ends)
+    seat = b.add(board(rng, c.L, c.D, st, 0.02), "seat", at=(0, 0, c.H - st / 2), joins=ends)
     inner = 2 * xe - et
     if n_ap:
         at = max(rng.uniform(0.018, 0.025), c.tmin)
@@ -75,7 +75,7 @@ def legged(rng: np.random.Generator, max_parts: int) -> Builder:
     lw = max(rng.uniform(0.035, 0.055), 1.3 * c.tmin)
     ov = rng.uniform(0.01, 0.06)
     ah = rng.uniform(0.05, 0.09)
-    top = b.add(slab(c.L, c.D, st, rng.uniform(0.0, 0.015)), "seat", at=(0, 0, c.H - st / 2))
+    top = b.add(board(rng, c.L, c.D, st, 0.015), "seat", at=(0, 0, c.H - st / 2))
     if ring:
         lr, dr = c.L - 2 * ov, c.D - 2 * ov
         rw = max(lw * rng.uniform(1.0, 1.3), c.tmin)
@@ -128,8 +128,8 @@ def legged(rng: np.random.Generator, max_parts: int) -> Builder:
         thk = max(rng.uniform(0.016, 0.022), c.tmin)
         bw = max(rng.uniform(0.02, 0.03), c.tmin)
         xb = x - sw / 2 - g - bw / 2
-        board = shapes.slatted_board(2 * x + sw, depth, n, gap, thk, [-xb, xb], bw, rng.uniform(0.02, 0.035))
-        b.add(board, "shelf", at=(0, 0, zs + sh / 2 + thk), joins=rails)
+        shelf = shapes.slatted_board(2 * x + sw, depth, n, gap, thk, [-xb, xb], bw, rng.uniform(0.02, 0.035))
+        b.add(shelf, "shelf", at=(0, 0, zs + sh / 2 + thk), joins=rails)
     b.params.update(leg_style=style, apron="frame" if ring else "aprons", shelf=lower)
     return b
 
@@ -223,7 +223,7 @@ def a_frame(rng: np.random.Generator, max_parts: int) -> Builder:
     xe = c.L / 2 - rng.uniform(0.08, 0.2) - ft / 2
     ends = side_frames(b, solids.profile(outline, ft, "yz", holes), xe, "a_frame")
     if planks == 1:
-        tops = [b.add(slab(c.L, c.D, st, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - st / 2), joins=ends)]
+        tops = [b.add(board(rng, c.L, c.D, st, 0.02), "top", at=(0, 0, c.H - st / 2), joins=ends)]
     else:
         tops = add_slats(b, c.L, c.D, 2, max(rng.uniform(0.005, 0.015), c.clear), st, c.H, ends, "plank")
     inner = 2 * xe - ft

@@ -50,7 +50,8 @@ def chair_dims(
 
 def add_seat(b: Builder, rng: np.random.Generator, c: Chair, max_corner: float = 0.05) -> tuple[int, float]:
     corner = rng.uniform(0.015, max_corner) if rng.random() < 0.4 else 0.0
-    seat = b.add(slab(c.W, c.D, c.st, corner), "seat", at=(0, 0, c.Hs - c.st / 2))
+    bevel = rng.uniform(0.15, 0.3) * c.st if rng.random() < 0.3 else 0.0
+    seat = b.add(slab(c.W, c.D, c.st, corner, bevel), "seat", at=(0, 0, c.Hs - c.st / 2))
     return seat, corner
 
 

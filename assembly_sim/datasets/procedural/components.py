@@ -55,11 +55,31 @@ def four(
     return [b.add(shape, label, at=(sx * x, sy * y, z), joins=joins) for sy in (-1, 1) for sx in (-1, 1)]
 
 
-def slab(width: float, depth: float, height: float, corner: float = 0.0) -> prim.Mesh:
-    """A horizontal slab centred at the origin, with rounded vertical edges when ``corner > 0``."""
+def slab(width: float, depth: float, height: float, corner: float = 0.0, bevel: float = 0.0) -> prim.Mesh:
+    """A horizontal slab centred at the origin, with rounded vertical edges when ``corner > 0``
+    and its top edges chamfered by ``bevel`` (the underside, where it rests, stays whole)."""
+    if bevel <= 0:
+        if corner > 0:
+            return prim.rounded_slab((width, depth, height), corner)
+        return prim.box((width, depth, height))
+    if not bevel < min(height, width / 2, depth / 2):
+        raise ValueError(f"bevel {bevel} does not fit a {width} x {depth} x {height} slab")
     if corner > 0:
-        return prim.rounded_slab((width, depth, height), corner)
-    return prim.box((width, depth, height))
+        ring = prim.rounded_rectangle(width, depth, corner, 6)
+        inner = max(corner - bevel, 0.3 * corner)
+        top = prim.rounded_rectangle(width - 2 * bevel, depth - 2 * bevel, inner, 6)
+    else:
+        ring, top = prim.rectangle(width, depth), prim.rectangle(width - 2 * bevel, depth - 2 * bevel)
+    return prim.loft([(-height / 2, ring), (height / 2 - bevel, ring), (height / 2, top)])
+
+
+def board(
+    rng: np.random.Generator, width: float, depth: float, height: float, max_corner: float
+) -> prim.Mesh:
+    """A top or seat board: corners rounded up to ``max_corner``, a bevel on a third of them."""
+    corner = rng.uniform(0.0, max_corner)
+    bevel = rng.uniform(0.2, 0.4) * height if rng.random() < 0.35 else 0.0
+    return slab(width, depth, height, corner, bevel)
 
 
 @dataclass

@@ -16,7 +16,7 @@ import numpy as np
 from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.benches import side_frames
 from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template, min_thickness
-from assembly_sim.datasets.procedural.components import slab
+from assembly_sim.datasets.procedural.components import board
 from assembly_sim.geometry import primitives as prim
 from assembly_sim.geometry import solids
 
@@ -112,7 +112,7 @@ def frame(rng: np.random.Generator, max_parts: int) -> Builder:
     if max_parts < 4:
         raise DoesNotFit(f"a frame desk needs 4 parts, max_parts={max_parts}")
     style = str(rng.choice(["ring", "c_tube"]))
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.03)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.03), "top", at=(0, 0, c.H - c.tt / 2))
     depth = c.D - 2 * rng.uniform(0.0, 0.05)
     f = side_frame(rng, c, depth, c.H - c.tt, style)
     xf = c.W / 2 - rng.uniform(0.02, 0.12) - f.thickness / 2
@@ -187,7 +187,7 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
             k -= 1
         else:
             raise DoesNotFit(f"a pedestal desk needs 8 parts, max_parts={max_parts}")
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.02), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     cw = rng.uniform(0.35, 0.45)
     depth = c.D - rng.uniform(0.02, 0.08)
@@ -216,7 +216,7 @@ def panel(rng: np.random.Generator, max_parts: int) -> Builder:
     shelf = rng.random() < 0.4 and max_parts >= 5
     if max_parts < 4:
         raise DoesNotFit(f"a panel desk needs 4 parts, max_parts={max_parts}")
-    top_shape = slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02))
+    top_shape = board(rng, c.W, c.D, c.tt, 0.02)
     if rng.random() < 0.5:
         r = rng.uniform(0.025, 0.04)
         hole = prim.cylinder(r, 2 * c.tt, 24, center=(c.W / 2 - rng.uniform(0.1, 0.25), c.D / 2 - 0.08, 0.0))
@@ -325,7 +325,7 @@ def hutch(rng: np.random.Generator, max_parts: int) -> Builder:
             n_shelves = 1
         else:
             raise DoesNotFit(f"a hutch desk needs 8 parts, max_parts={max_parts}")
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.02), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     style = str(rng.choice(["ring", "c_tube"]))
     f = side_frame(rng, c, c.D - 2 * rng.uniform(0.0, 0.05), h, style)

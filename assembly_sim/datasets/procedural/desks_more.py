@@ -11,7 +11,7 @@ import numpy as np
 from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.benches import side_frames
 from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template
-from assembly_sim.datasets.procedural.components import four, leg_shape, slab
+from assembly_sim.datasets.procedural.components import board, four, leg_shape
 from assembly_sim.datasets.procedural.desks import dims, side_frame
 from assembly_sim.geometry import primitives as prim
 from assembly_sim.geometry import solids
@@ -29,7 +29,7 @@ def i_leg(rng: np.random.Generator, max_parts: int) -> Builder:
     if max_parts < 4:
         raise DoesNotFit(f"an I-leg desk needs 4 parts, max_parts={max_parts}")
     n_bars = min(n_bars, max_parts - 3)
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.02), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     fl = c.D * rng.uniform(0.75, 0.95)
     al = c.D * rng.uniform(0.6, 0.9)
@@ -84,7 +84,7 @@ def writing(rng: np.random.Generator, max_parts: int) -> Builder:
     at = max(rng.uniform(0.018, 0.024), c.tmin)
     ah = rng.uniform(0.11, 0.15)
     h = c.H - c.tt
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.02), "top", at=(0, 0, c.H - c.tt / 2))
     x, y = c.W / 2 - ov - lw / 2, c.D / 2 - ov - lw / 2
     style = str(rng.choice(["box", "tapered"]))
     leg = leg_shape(style, lw, lw, h, rng.uniform(0.6, 0.8), straight=ah + rng.uniform(0.01, 0.03))
@@ -138,7 +138,7 @@ def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
     b = Builder()
     if max_parts < 4:
         raise DoesNotFit(f"a trestle desk needs 4 parts, max_parts={max_parts}")
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.02), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     ft = max(rng.uniform(0.03, 0.045), c.tmin)
     lw = max(rng.uniform(0.035, 0.055), c.tmin)
@@ -180,7 +180,7 @@ def cubes(rng: np.random.Generator, max_parts: int) -> Builder:
             shelves = False
         else:
             raise DoesNotFit(f"a cube desk needs 3 parts, max_parts={max_parts}")
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.02)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.02), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     cw = rng.uniform(0.3, 0.45)
     dc = c.D - rng.uniform(0.0, 0.06)
@@ -217,7 +217,7 @@ def welded(rng: np.random.Generator, max_parts: int) -> Builder:
     riser = rng.random() < 0.45 and max_parts >= 5
     if max_parts < 2:
         raise DoesNotFit(f"a welded desk needs 2 parts, max_parts={max_parts}")
-    top = b.add(slab(c.W, c.D, c.tt, rng.uniform(0.0, 0.03)), "top", at=(0, 0, c.H - c.tt / 2))
+    top = b.add(board(rng, c.W, c.D, c.tt, 0.03), "top", at=(0, 0, c.H - c.tt / 2))
     h = c.H - c.tt
     style = str(rng.choice(["ring", "c_tube"]))
     f = side_frame(rng, c, c.D - 2 * rng.uniform(0.0, 0.05), h, style)

@@ -48,7 +48,8 @@ def add_top(
     b: Builder, rng: np.random.Generator, c: Table, style: str, max_corner: float
 ) -> tuple[int, float]:
     corner = rng.uniform(0.03, max_corner) if style == "rounded" else 0.0
-    return b.add(slab(c.W, c.D, c.tt, corner), "top", at=(0, 0, c.H - c.tt / 2)), corner
+    bevel = rng.uniform(0.2, 0.4) * c.tt if rng.random() < 0.35 else 0.0
+    return b.add(slab(c.W, c.D, c.tt, corner, bevel), "top", at=(0, 0, c.H - c.tt / 2)), corner
 
 
 def _planks(b: Builder, c: Table, k: int) -> list[int]:
@@ -120,7 +121,7 @@ def apron(rng: np.random.Generator, max_parts: int) -> Builder:
     c = table_dims(rng)
     b = Builder()
     style = str(rng.choice(["box", "tapered"]))
-    top_style = str(rng.choice(["box", "rounded", "planks"], p=[0.3, 0.2, 0.5]))
+    top_style = str(rng.choice(["box", "rounded", "planks"], p=[0.4, 0.25, 0.35]))
     at, ai, ah = _apron_dims(rng, c)
     lw = max(rng.uniform(0.045, 0.075), at + ai + c.clear, 1.3 * c.tmin)
     max_corner = min(0.15, 0.3 * c.D)
@@ -140,7 +141,16 @@ def apron(rng: np.random.Generator, max_parts: int) -> Builder:
     straight = ah + rng.uniform(0.01, 0.03)
     leg = leg_shape(style, lw, lw, h, taper=rng.uniform(0.55, 0.8), straight=straight)
     x, y = c.W / 2 - ov - lw / 2, c.D / 2 - ov - lw / 2
-    if rng.random() < 0.6:
+    build = rng.random()
+    if build < 0.25:
+        # A welded base: the legs and all four aprons in one piece (each apron reaches into the legs).
+        yo, xo = y + lw / 2 - ai - at / 2, x + lw / 2 - ai - at / 2
+        pieces = [leg.transformed(None, (sx * x, sy * y, h / 2)) for sx in (-1, 1) for sy in (-1, 1)]
+        pieces += [prim.box((2 * x, at, ah), center=(0, sy * yo, h - ah / 2)) for sy in (-1, 1)]
+        pieces += [prim.box((at, 2 * y, ah), center=(sx * xo, 0, h - ah / 2)) for sx in (-1, 1)]
+        parts = [b.add(solids.union(*pieces), "base")]
+        b.params.update(base="welded")
+    elif build < 0.8:
         side = prim.box((at, 2 * y, ah), center=(lw / 2 - ai - at / 2, 0, h - ah / 2))
         fl, fr, bl, br = _leg_frames(b, c, leg, x, y, lw, [side])
         across = prim.box((2 * x - lw, at, ah))
@@ -163,7 +173,7 @@ def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
     b = Builder()
     aprons = rng.random() < 0.65
     top_style = str(
-        rng.choice(["box", "rounded", "planks"], p=[0.3, 0.2, 0.5])
+        rng.choice(["box", "rounded", "planks"], p=[0.4, 0.25, 0.35])
         if aprons
         else rng.choice(["box", "rounded"])
     )
@@ -201,7 +211,7 @@ def lower_shelf(rng: np.random.Generator, max_parts: int) -> Builder:
     sw = min(max(lw * rng.uniform(0.5, 0.8), c.tmin), lw)
     sh = max(rng.uniform(0.02, 0.035), c.tmin)
     zs = max(rng.uniform(0.1, 0.22) * h, 0.06)
-    if rng.random() < 0.6:
+    if rng.random() < 0.7:
         # Legs, side stretcher (and side apron) welded or glued into two side frames.
         bars = [prim.box((sw, 2 * y, sh), center=(0, 0, zs))]
         if counts["aprons"]:
@@ -269,7 +279,7 @@ def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
     upright = prim.box((uw, ud, uh))
     bearer = prim.box((fw, c.D * rng.uniform(0.6, 0.85), bh)) if counts["bearers"] else None
     ups = []
-    one_piece = rng.random() < 0.65
+    one_piece = rng.random() < 0.75
     if one_piece:
         # Each end one part: the upright reaches halfway into the foot (and the bearer), so the
         # union is one solid.
@@ -301,11 +311,12 @@ def trestle(rng: np.random.Generator, max_parts: int) -> Builder:
 
 
 def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
-    """A top on one central support: a plinth block, or a column on a disc or cross base."""
+    """A top on one central support: a tulip base or a plinth block, or a column on a disc, a
+    cross of feet or a star."""
     round_top = rng.random() < 0.5
     c = table_dims(rng, width=(0.6, 1.1), depth_ratio=(0.6, 0.95), height=(0.45, 0.76), round_top=round_top)
     b = Builder()
-    plinth = rng.random() < 0.35 or max_parts < 3
+    plinth = rng.random() < 0.45 or max_parts < 3
     cross = rng.random() < 0.45
     plate = rng.random() < 0.5
     if round_top:
@@ -313,6 +324,17 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
     else:
         top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.12, 0.3 * c.D))
     h = c.H - c.tt
+    if plinth and rng.random() < 0.6:
+        # A tulip base: foot, stem and flared head turned as one piece.
+        rb = min(c.W, c.D) * rng.uniform(0.25, 0.35)
+        stem = max(rng.uniform(0.035, 0.06), c.tmin)
+        head = min(c.W, c.D) * rng.uniform(0.12, 0.2)
+        zs = [0.0, 0.02, 0.06, 0.2, 0.5, 0.8, 0.94, 1.0]
+        rs = [rb, 0.97 * rb, 0.7 * rb, 1.2 * stem, stem, 1.3 * stem, 0.8 * head, head]
+        tulip = prim.loft([((z - 0.5) * h, prim.circle(r, 32)) for z, r in zip(zs, rs, strict=True)])
+        b.add(tulip, "tulip_base", at=(0, 0, h / 2), joins=[top])
+        b.params.update(base="tulip", round_top=round_top)
+        return b
     if plinth:
         s = rng.uniform(0.35, 0.6, size=2)
         b.add(prim.box((s[0] * c.W, s[1] * c.D, h)), "base", at=(0, 0, h / 2), joins=[top])
@@ -341,9 +363,10 @@ def pedestal(rng: np.random.Generator, max_parts: int) -> Builder:
         feet = []
     pt = max(rng.uniform(0.02, 0.035), c.tmin) if counts["plate"] else 0.0
     ch = h - hb - pt
+    # A turned column narrows at its foot: only on a disc or a star, not across three feet.
     col = (
         shapes.turned_leg(rc, ch, int(rng.integers(0, 3)), 24)
-        if rng.random() < 0.6
+        if rng.random() < 0.6 and not feet
         else prim.cylinder(rc, ch, 24)
     )
     column = b.add(col, "column", at=(0, 0, hb + ch / 2), joins=[base, *feet])
@@ -435,47 +458,10 @@ def round_top(rng: np.random.Generator, max_parts: int) -> Builder:
     return b
 
 
-def panel(rng: np.random.Generator, max_parts: int) -> Builder:
-    """Slab-end table: a top on two side panels; optional modesty panel and lower shelf between them."""
-    c = table_dims(rng, width=(0.8, 1.6), depth_ratio=(0.45, 0.75))
-    b = Builder()
-    modesty = rng.random() < 0.5
-    shelf = rng.random() < 0.5
-    counts = fit_budget(
-        3, {"modesty": int(modesty), "shelf": int(shelf)}, [("shelf", 0), ("modesty", 0)], max_parts
-    )
-    top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.08, 0.3 * c.D))
-    pt = max(rng.uniform(0.03, 0.06), c.tmin)
-    pd = c.D * rng.uniform(0.8, 1.0)
-    xp = c.W / 2 - rng.uniform(0.0, 0.06) - pt / 2
-    h = c.H - c.tt
-    slab_end = prim.box((pt, pd, h))
-    if rng.random() < 0.6:
-        m, zb = rng.uniform(0.06, 0.12) * pd / 0.5, rng.uniform(0.1, 0.2) * h
-        holes = [solids.rectangle_ring(-pd / 2 + m, zb, pd / 2 - m, h - rng.uniform(0.1, 0.2) * h)]
-        outline = shapes.arch_end(pd, h, pd * rng.uniform(0.3, 0.6), 0.6 * zb)
-        slab_end = solids.profile(outline, pt, "yz", holes).transformed(None, (0, 0, -h / 2))
-    sides = [b.add(slab_end, "side_panel", at=(sx * xp, 0, h / 2), joins=[top]) for sx in (-1, 1)]
-    inner = 2 * xp - pt
-    mh = rng.uniform(0.2, 0.45) * h
-    if counts["modesty"]:
-        mt = max(rng.uniform(0.018, 0.03), c.tmin)
-        ym = pd / 2 - rng.uniform(0.0, 0.1) - mt / 2
-        b.add(prim.box((inner, mt, mh)), "modesty_panel", at=(0, ym, h - mh / 2), joins=[top, *sides])
-    if counts["shelf"]:
-        st = max(rng.uniform(0.018, 0.03), c.tmin)
-        zs = rng.uniform(0.08, min(0.3, 1.0 - mh / h - 0.1)) * h
-        sd = pd * rng.uniform(0.6, 0.9)
-        b.add(prim.box((inner, sd, st)), "shelf", at=(0, -pd / 2 + sd / 2, zs + st / 2), joins=sides)
-    b.params.update(modesty=bool(counts["modesty"]), shelf=bool(counts["shelf"]))
-    return b
-
-
 TEMPLATES: dict[str, Template] = {
     "apron": Template(apron, 9),
     "lower_shelf": Template(lower_shelf, 8),
     "trestle": Template(trestle, 6),
     "pedestal": Template(pedestal, 2),
     "round_top": Template(round_top, 4),
-    "panel": Template(panel, 3),
 }

@@ -1,6 +1,7 @@
-"""Table templates of real products' concave parts: tables on two leg frames (welded rings or
-bent U-tubes), on X-frames, bent-panel (waterfall) tables and tables whose legs carry an apron
-frame in one part (rectangular, or an annulus under a round top).
+"""Table templates of real products' concave parts: slab-end tables (arches and windows cut out
+of the ends), tables on two leg frames (welded rings or bent U-tubes), on X-frames, bent-panel
+(waterfall) tables and tables whose legs carry an apron frame in one part (rectangular, or an
+annulus under a round top).
 
 Same conventions as :mod:`~assembly_sim.datasets.procedural.tables`.
 """
@@ -11,7 +12,7 @@ import numpy as np
 
 from assembly_sim.datasets.procedural import shapes
 from assembly_sim.datasets.procedural.benches import side_frames
-from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template
+from assembly_sim.datasets.procedural.builder import Builder, DoesNotFit, Template, fit_budget
 from assembly_sim.datasets.procedural.components import LEG_STYLES, leg_shape
 from assembly_sim.datasets.procedural.tables import add_top, table_dims
 from assembly_sim.geometry import primitives as prim
@@ -199,7 +200,44 @@ def apron_frame(rng: np.random.Generator, max_parts: int) -> Builder:
     return b
 
 
+def panel(rng: np.random.Generator, max_parts: int) -> Builder:
+    """Slab-end table: a top on two side panels; optional modesty panel and lower shelf between them."""
+    c = table_dims(rng, width=(0.8, 1.6), depth_ratio=(0.45, 0.75))
+    b = Builder()
+    modesty = rng.random() < 0.5
+    shelf = rng.random() < 0.5
+    counts = fit_budget(
+        3, {"modesty": int(modesty), "shelf": int(shelf)}, [("shelf", 0), ("modesty", 0)], max_parts
+    )
+    top, _ = add_top(b, rng, c, str(rng.choice(["box", "rounded"])), min(0.08, 0.3 * c.D))
+    pt = max(rng.uniform(0.03, 0.06), c.tmin)
+    pd = c.D * rng.uniform(0.8, 1.0)
+    xp = c.W / 2 - rng.uniform(0.0, 0.06) - pt / 2
+    h = c.H - c.tt
+    slab_end = prim.box((pt, pd, h))
+    if rng.random() < 0.6:
+        m, zb = rng.uniform(0.06, 0.12) * pd / 0.5, rng.uniform(0.1, 0.2) * h
+        holes = [solids.rectangle_ring(-pd / 2 + m, zb, pd / 2 - m, h - rng.uniform(0.1, 0.2) * h)]
+        outline = shapes.arch_end(pd, h, pd * rng.uniform(0.3, 0.6), 0.6 * zb)
+        slab_end = solids.profile(outline, pt, "yz", holes).transformed(None, (0, 0, -h / 2))
+    sides = [b.add(slab_end, "side_panel", at=(sx * xp, 0, h / 2), joins=[top]) for sx in (-1, 1)]
+    inner = 2 * xp - pt
+    mh = rng.uniform(0.2, 0.45) * h
+    if counts["modesty"]:
+        mt = max(rng.uniform(0.018, 0.03), c.tmin)
+        ym = pd / 2 - rng.uniform(0.0, 0.1) - mt / 2
+        b.add(prim.box((inner, mt, mh)), "modesty_panel", at=(0, ym, h - mh / 2), joins=[top, *sides])
+    if counts["shelf"]:
+        st = max(rng.uniform(0.018, 0.03), c.tmin)
+        zs = rng.uniform(0.08, min(0.3, 1.0 - mh / h - 0.1)) * h
+        sd = pd * rng.uniform(0.6, 0.9)
+        b.add(prim.box((inner, sd, st)), "shelf", at=(0, -pd / 2 + sd / 2, zs + st / 2), joins=sides)
+    b.params.update(modesty=bool(counts["modesty"]), shelf=bool(counts["shelf"]))
+    return b
+
+
 TEMPLATES: dict[str, Template] = {
+    "panel": Template(panel, 3),
     "leg_frames": Template(leg_frames, 3),
     "x_frames": Template(x_frames, 4),
     "bent": Template(bent, 2),
