@@ -71,7 +71,7 @@ def run_demo(
     timed("render", lambda: render_dataset(data, progress=progress))
     _stage(3, "predicting assembly order and part poses with the Manual-PA network")
     info = timed("predict", lambda: predict(data, predictions))
-    _stage(4, "validating the predictions physically (FCL interpenetration, PyBullet settling)")
+    _stage(4, "judging the predictions physically (surface interpenetration, jointed statics, free settling)")
     dataset, source = load_dataset(data), open_source(str(predictions))
     options = EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=settle_seconds))
     # The same predictions (prediction is deterministic) resume an interrupted evaluation; others
