@@ -22,6 +22,7 @@ GJK finds the origin inside the Minkowski difference, before any EPA.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import fcl
 import numpy as np
@@ -29,6 +30,9 @@ import numpy as np
 from assembly_sim import pose as P
 from assembly_sim.physics.separating_axis import HullAxes, penetration_depth
 from assembly_sim.physics.shape import PartShape
+
+if TYPE_CHECKING:
+    from assembly_sim.physics.surface import PartSurface
 
 DEFAULT_MARGIN = 0.005
 
@@ -75,13 +79,17 @@ def _hull_rows(shape: PartShape, k: int) -> slice:
 
 
 def candidate_part_pairs(
-    shapes: list[PartShape],
+    shapes: list[PartShape] | list[PartSurface],
     rotations: np.ndarray,
     translations: np.ndarray,
     indices: list[int],
     margin: float,
 ) -> list[tuple[int, int]]:
-    """Part pairs ``(i, j)``, ``i < j``, whose oriented bounding boxes grown by ``margin`` overlap."""
+    """Part pairs ``(i, j)``, ``i < j``, whose oriented bounding boxes grown by ``margin`` overlap.
+
+    ``shapes``: per part anything with its canonical box corners ``lo``, ``hi`` ``(3,)`` (hull
+    shapes, or the surfaces the judge queries).
+    """
     if len(indices) < 2:
         return []
     objects, owner = [], {}

@@ -334,20 +334,11 @@ def ground_patch(surface: PartSurface, pose: np.ndarray, ground_distance: float)
 def candidate_pairs(
     surfaces: list[PartSurface], poses: np.ndarray, indices: list[int], grow: float
 ) -> list[tuple[int, int]]:
-    """Part pairs whose world bounding boxes, grown by ``grow``, overlap."""
-    boxes = {}
-    for i in indices:
-        s = surfaces[i]
-        rot = P.quat_to_matrix(poses[i, 3:])
-        centre = rot @ (0.5 * (s.lo + s.hi)) + poses[i, :3]
-        half = np.abs(rot) @ (0.5 * (s.hi - s.lo)) + grow
-        boxes[i] = (centre - half, centre + half)
-    out = []
-    for k, i in enumerate(indices):
-        for j in indices[k + 1:]:
-            if np.all(boxes[i][0] <= boxes[j][1]) and np.all(boxes[j][0] <= boxes[i][1]):
-                out.append((min(i, j), max(i, j)))
-    return sorted(out)
+    """Part pairs whose oriented bounding boxes, grown by ``grow``, overlap (FCL's broadphase)."""
+    from assembly_sim.physics.proximity import candidate_part_pairs
+
+    rotations = P.quat_to_matrix(poses[:, 3:])
+    return candidate_part_pairs(surfaces, rotations, poses[:, :3], indices, grow)
 
 
 def surface_query(
