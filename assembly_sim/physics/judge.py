@@ -36,7 +36,7 @@ from assembly_sim.physics.contact import components
 from assembly_sim.physics.shape import DENSITY, Hull, part_shapes
 from assembly_sim.physics.statics import static_equilibrium
 from assembly_sim.physics.surface import PartSurface, part_surface
-from assembly_sim.physics.surface_query import _COS, SurfaceQuery, surface_query
+from assembly_sim.physics.surface_query import PARALLEL_COS, SurfaceQuery, surface_query
 from assembly_sim.physics.verdict import Verdict
 
 if TYPE_CHECKING:
@@ -291,7 +291,7 @@ def _upward_surface(s: PartSurface, rot: np.ndarray, t: np.ndarray, eps: float) 
     mesh, whose normals may be wound either way, when just above it is outside the part.
     """
     nz = s.normals @ rot[2]
-    cand = (nz >= _COS if s.closed else np.abs(nz) >= _COS) & (s.areas > 0.0)
+    cand = (nz >= PARALLEL_COS if s.closed else np.abs(nz) >= PARALLEL_COS) & (s.areas > 0.0)
     if not cand.any():
         return 0.0, rot @ s.com + t
     pick = np.flatnonzero(cand)

@@ -40,7 +40,7 @@ CONTACT_ANGLE_DEG = 20.0
 FLUSH_DISTANCE = 1e-6
 CONTACT_POINTS_PER_PATCH = 8  # per side of a contact, for support and for the joint
 VOLUME_GRID = 10
-_COS = float(np.cos(np.radians(CONTACT_ANGLE_DEG)))
+PARALLEL_COS = float(np.cos(np.radians(CONTACT_ANGLE_DEG)))
 
 
 @dataclass
@@ -167,7 +167,7 @@ def _side(sa: PartSurface, ra: np.ndarray, ta: np.ndarray, sb: PartSurface, rb: 
     inside = ins & (d > FLUSH_DISTANCE)
     nb = sb.face_normals()[face] @ rb.T  # world normals of b at the nearest points
     na = sa.normals[near] @ ra.T
-    parallel = (d <= grow) & (np.abs(np.einsum("ij,ij->i", na, nb)) >= _COS)
+    parallel = (d <= grow) & (np.abs(np.einsum("ij,ij->i", na, nb)) >= PARALLEL_COS)
     # b pushes a away from itself: b's face normal, signed towards a's side of the face.
     centre_a = ra @ (0.5 * (sa.lo + sa.hi)) + ta
     sign = np.sign(np.einsum("ij,ij->i", centre_a - world, nb))
