@@ -1,0 +1,90 @@
+"""Every refinement setting in one object: :class:`RefineConfig`.
+
+Lengths are relative to the shape (its bounding-box diagonal is 1, DESIGN "Conventions"), like
+the judge's. The config enters the fingerprint of ``assembly-sim refine``'s partial results, so
+a resume with other settings is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from assembly_sim.physics.config import PhysicsConfig
+
+
+def _static_judge() -> PhysicsConfig:
+    return PhysicsConfig(modes=("jointed",))
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """Refinement settings (DESIGN "Physics-aware refinement").
+
+    Attributes:
+        max_translation: farthest a part may move from its prediction.
+        max_rotation_deg: most a part may turn from its prediction (degrees).
+        clearance: a surface reaching closer than this to another (or into it) is pushed out to
+            it: touching, clear of interpenetration.
+        hold: a face farther than this from a parallel face it faces is pulled in to it (well
+            inside the judge's contact distance, so the contact counts); nearer ones are left
+            as they are, so a plausible assembly stays as it is.
+        capture: a near-contact: a face within this distance of a parallel face of another part
+            (or of the floor) is closed onto it; farther ones are left alone.
+        parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
+        penetration_weight: weight of a sample inside another part, per unit of sample area,
+            against ``contact_weight`` for a near-contact sample.
+        contact_weight: weight of a near-contact sample (per unit area).
+        anchor_weight: pull back towards the prediction (per unit of squared displacement,
+            relative to the part's surface area).
+        rotation_anchor_weight: the same for a rotation, measured as the displacement it causes
+            at the part's RMS radius.
+        settle: first settle each part, in the manual's order, onto the parts placed before it
+            (they stay put while it moves), then the joint pass.
+        iterations: Gauss-Newton iterations per part when settling, at most.
+        joint_iterations: Gauss-Newton iterations of the joint pass (every part moves: an
+            overlap moves both of its parts), at most, per stage.
+        stages: when an overlap deeper than ``depth_tolerance`` is left, the anchor gives way by
+            ``stage_factor`` and the solve goes on, at most this many times in all.
+        stage_factor: see ``stages``.
+        depth_tolerance: see ``stages``.
+        step: largest move of one iteration (translation; rotations likewise at the part's radius).
+        physics: the judge's settings for the verdicts (static check only: no hulls, no
+            simulation; judged alone, its joint allowance applies).
+    """
+
+    max_translation: float = 0.04
+    max_rotation_deg: float = 6.0
+    clearance: float = 1e-4
+    hold: float = 0.0025
+    capture: float = 0.02
+    parallel_deg: float = 20.0
+    penetration_weight: float = 20.0
+    contact_weight: float = 1.0
+    anchor_weight: float = 0.05
+    rotation_anchor_weight: float = 0.05
+    settle: bool = False
+    iterations: int = 12
+    joint_iterations: int = 15
+    stages: int = 4
+    stage_factor: float = 4.0
+    depth_tolerance: float = 0.0005
+    step: float = 0.01
+    physics: PhysicsConfig = field(default_factory=_static_judge)
+
+    def __post_init__(self) -> None:
+        positive = ("max_translation", "max_rotation_deg", "clearance", "hold", "capture", "step")
+        for name in positive:
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if not self.clearance < self.hold < min(self.physics.contact_distance, self.capture):
+            raise ValueError("expected clearance < hold < the contact distance and the capture distance")
+        if self.iterations < 1 or self.joint_iterations < 0:
+            raise ValueError("iterations must be at least 1 and joint_iterations at least 0")
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON types (what the refine fingerprint records)."""
+        out = asdict(self)
+        out["physics"] = self.physics.to_json()
+        return out
