@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from assembly_sim import interrupt
+from assembly_sim.commands.refine import add_refine
 from assembly_sim.errors import UserError
 
 
@@ -450,9 +451,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 COMMANDS = [
-    _add_demo,
-    _add_generate, _add_convert, _add_render, _add_evaluate, _add_report, _add_train, _add_predict,
-    _add_decompose, _add_rollout,
+    _add_demo, _add_generate, _add_convert, _add_render, _add_evaluate, add_refine, _add_report,
+    _add_train, _add_predict, _add_decompose, _add_rollout,
 ]
 
 

@@ -1,0 +1,148 @@
+"""Worker processes for ``assembly-sim refine``: one assembly per worker at a time, with a timeout.
+
+A refinement calls the judge, whose linear programs run in native code (HiGHS) that Python
+cannot interrupt; a task that outlives its timeout, or whose worker dies, costs that assembly
+alone: the worker is killed with its process group, the task is reported as failed and a fresh
+worker takes its place. On an interrupt (or any exception) every worker is killed at once
+(:mod:`assembly_sim.interrupt`). Workers are spawned (no state shared with the parent) and
+each keeps its surfaces and query trees between tasks.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from multiprocessing import get_context
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
+from pathlib import Path
+from typing import Any
+
+from assembly_sim import interrupt
+
+Task = tuple[str, Any]  # (id, payload)
+Result = tuple[str, Any, str | None]  # (id, result or None, error or None)
+
+
+def run_task(fn: Callable[[Any], Any], task: Task) -> Result:
+    """``fn(payload)`` as a :data:`Result`; an exception becomes its one-line message."""
+    key, payload = task
+    try:
+        return key, fn(payload), None
+    except Exception as err:  # noqa: BLE001 - reported per assembly, the run goes on
+        last = traceback.extract_tb(err.__traceback__)[-1]
+        return key, None, f"{type(err).__name__}: {err} ({Path(last.filename).name}:{last.lineno})"
+
+
+def _worker_main(conn: Connection, fn: Callable[[Any], Any], parent: int) -> None:
+    interrupt.child_setup(parent, own_group=True)
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        conn.send(run_task(fn, task))
+
+
+@dataclass
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+    task: Task | None = None
+    started: float = 0.0
+
+
+def _start(ctx: Any, fn: Callable[[Any], Any]) -> _Worker:
+    parent_end, child_end = ctx.Pipe()
+    proc = ctx.Process(target=_worker_main, args=(child_end, fn, os.getpid()), daemon=True)
+    with interrupt.sigint_ignored():  # inherited: a Ctrl-C cannot hit it before child_setup runs
+        proc.start()
+    child_end.close()
+    return _Worker(proc, parent_end)
+
+
+def _stop(w: _Worker, graceful: bool = False) -> None:
+    if graceful and w.process.is_alive():
+        try:
+            w.conn.send(None)
+            w.process.join(timeout=5)
+        except OSError:
+            pass
+    if w.process.is_alive() or not graceful:
+        if w.process.pid is not None:
+            interrupt.kill_group(w.process.pid)
+        w.process.join(timeout=5)
+    w.conn.close()
+
+
+def run_pool(
+    fn: Callable[[Any], Any], tasks: Iterator[Task], workers: int, timeout: float | None
+) -> Iterator[Result]:
+    """Run ``fn`` over ``tasks`` in ``workers`` spawned processes; yield results as they finish.
+
+    ``fn`` must be importable (a module-level function). A task running longer than
+    ``timeout`` seconds (None: no limit), or whose worker dies, yields an error.
+    """
+    ctx = get_context("spawn")
+    pending = iter(tasks)
+    queued: deque[Task] = deque()
+    exhausted, done = False, False
+    pool: list[_Worker] = []
+    try:
+        pool = [_start(ctx, fn) for _ in range(workers)]
+        while True:
+            while not exhausted and len(queued) < workers:
+                task = next(pending, None)
+                if task is None:
+                    exhausted = True
+                else:
+                    queued.append(task)
+            for k, w in enumerate(pool):
+                if w.task is None and queued:
+                    if not w.process.is_alive():
+                        _stop(w)
+                        pool[k] = w = _start(ctx, fn)
+                    w.task, w.started = queued.popleft(), time.monotonic()
+                    w.conn.send(w.task)
+            busy = [w for w in pool if w.task is not None]
+            if not busy:
+                break
+            wait_for = None
+            if timeout is not None:
+                wait_for = max(0.0, min(w.started for w in busy) + timeout - time.monotonic())
+            ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy], wait_for))
+            now = time.monotonic()
+            for k, w in enumerate(pool):
+                if w.task is None:
+                    continue
+                result = None
+                if w.conn in ready:
+                    try:
+                        result = w.conn.recv()
+                    except (EOFError, OSError):
+                        result = None
+                if result is not None:
+                    w.task = None
+                    yield result
+                    continue
+                if w.conn in ready or w.process.sentinel in ready:
+                    why = "the worker process died while refining it (a crash in native code)"
+                elif timeout is not None and now - w.started >= timeout:
+                    why = (f"timed out after {timeout:g} s (its worker was stopped; --task-timeout "
+                           "changes the limit)")
+                else:
+                    continue
+                key = w.task[0]
+                _stop(w)
+                pool[k] = _start(ctx, fn)
+                yield key, None, why
+        done = True
+    finally:
+        for w in pool:
+            _stop(w, graceful=done)
