@@ -417,7 +417,6 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from assembly_sim import demo
-    from assembly_sim.evaluation.summary import format_summary
 
     if args.count < 1:
         raise UserError(f"--count must be >= 1, got {args.count}")
@@ -435,7 +434,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     seed = demo.DEMO_SEED if args.seed is None else args.seed
     result = demo.run_demo(args.out, predict, args.count, seed, args.workers, progress=progress)
-    print(format_summary(result["summary"]))
+    print(demo.summaries_text(result))
     t = result["timings"]
     stages = ", ".join(f"{k} {v:.1f}" for k, v in t.items())
     print(f"stage times (s): {stages}; total {sum(t.values()):.1f}")

@@ -1,8 +1,9 @@
 """The main job end to end on built-in data (``assembly-sim demo``).
 
-generate procedural furniture -> render manuals -> predict order and poses -> evaluate geometry and
-physics (prediction beside ground truth) -> physical-plausibility report. Every stage resumes: a
-rerun into the same folder redoes only what is missing.
+generate procedural furniture -> render manuals -> predict order and poses -> refine the predicted
+poses physically (``assembly-sim refine``) -> evaluate geometry and physics of the predictions and
+of the refined predictions (each beside the ground truth) -> physical-plausibility report, raw and
+refined side by side. Every stage resumes: a rerun into the same folder redoes only what is missing.
 
 The prediction stage is passed in as a callable, so this module does not import the network (the
 CLI, the composition root, hands it ``model.predict.predict_dataset`` with the shipped checkpoint).
@@ -24,8 +25,41 @@ DEMO_SEED = 900_000
 Predictor = Callable[[Path, Path], dict[str, Any]]
 
 
+STAGES = 6
+
+
 def _stage(k: int, name: str) -> None:
-    print(f"[{k}/5] {name}", file=sys.stderr, flush=True)
+    print(f"[{k}/{STAGES}] {name}", file=sys.stderr, flush=True)
+
+
+def _refine(data: Path, predictions: Path, refined: Path, workers: int, progress: bool) -> dict[str, Any]:
+    """Refine the predictions into ``refined``, unless a finished run of the same inputs made it.
+
+    The fingerprint of the finished run is kept beside it (``refined.json.inputs``), so a rerun
+    after another checkpoint's predictions refines again, and an interrupted run resumes.
+    """
+    from assembly_sim import atomic_io
+    from assembly_sim.datasets.opener import load_dataset
+    from assembly_sim.evaluation.predictions import open_source
+    from assembly_sim.refine.config import RefineConfig
+    from assembly_sim.refine.run import partial_dir, refine_dataset, run_record
+
+    dataset, source, config = load_dataset(data), open_source(str(predictions)), RefineConfig()
+    fingerprint = run_record(source, dataset, config)["fingerprint"]
+    stamp = refined.with_name(refined.name + ".inputs")
+    done = stamp.exists() and stamp.read_text(encoding="utf-8").strip() == fingerprint
+    if done and refined.exists() and not partial_dir(refined).exists():
+        return {"resumed": True}
+    stamp.unlink(missing_ok=True)
+    unfinished = partial_dir(refined).exists()
+    run = refine_dataset(dataset, source, refined, config, workers=workers, progress=progress,
+                         overwrite=not unfinished)
+    if run.complete:
+        atomic_io.write_text(stamp, fingerprint + "\n")
+    n = len(run.records)
+    return {"assemblies": n, "plausible_before": run.count("plausible_before"),
+            "plausible_after": run.count("plausible_after"), "refined": run.count("refined"),
+            "median_seconds": run.median_seconds, "failed": run.failed}
 
 
 def run_demo(
@@ -57,6 +91,7 @@ def run_demo(
 
     out = Path(out)
     data, predictions, evaluation = out / "data", out / "predictions.json", out / "evaluation"
+    refined, refined_evaluation = out / "refined.json", out / "evaluation_refined"
     timings: dict[str, float] = {}
 
     def timed(name: str, fn: Callable[[], Any]) -> Any:
@@ -71,18 +106,41 @@ def run_demo(
     timed("render", lambda: render_dataset(data, progress=progress))
     _stage(3, "predicting assembly order and part poses with the Manual-PA network")
     info = timed("predict", lambda: predict(data, predictions))
-    _stage(4, "judging the predictions physically (surface interpenetration, jointed statics, free settling)")
-    dataset, source = load_dataset(data), open_source(str(predictions))
+    _stage(4, "refining the predicted poses physically (overlaps apart, contacts closed, parts supported)")
+    refine_info = timed("refine", lambda: _refine(data, predictions, refined, workers, progress))
+    _stage(5, "judging the predictions and the refined predictions physically "
+              "(surface interpenetration, jointed statics, free settling)")
+    dataset = load_dataset(data)
     options = EvalOptions(physics=True, physics_config=PhysicsConfig(settle_seconds=settle_seconds))
-    # The same predictions (prediction is deterministic) resume an interrupted evaluation; others
-    # (another checkpoint) replace it.
-    stale = (read_run(evaluation) or {}).get("fingerprint") != run_fingerprint(source, dataset, options)
-    summary = timed(
-        "evaluate",
-        lambda: run_evaluation(
-            dataset, source, evaluation, options, workers=workers, overwrite=stale, progress=progress
-        ),
-    )
-    _stage(5, "writing the physical-plausibility report")
-    report = timed("report", lambda: write_report(evaluation, data, progress=progress))
-    return {"summary": summary, "predict": info, "timings": timings, "report": str(report), "out": str(out)}
+
+    def evaluate(source_path: Path, folder: Path) -> dict[str, Any]:
+        source = open_source(str(source_path))
+        # The same predictions (prediction is deterministic) resume an interrupted evaluation;
+        # others (another checkpoint) replace it.
+        stale = (read_run(folder) or {}).get("fingerprint") != run_fingerprint(source, dataset, options)
+        return run_evaluation(dataset, source, folder, options, workers=workers, overwrite=stale,
+                              progress=progress)
+
+    summary = timed("evaluate", lambda: evaluate(predictions, evaluation))
+    refined_summary = None
+    if refined.exists():
+        refined_summary = timed("evaluate refined", lambda: evaluate(refined, refined_evaluation))
+    _stage(6, "writing the physical-plausibility report")
+    report = timed("report", lambda: write_report(
+        evaluation, data, progress=progress, refined=refined_evaluation if refined_summary else None))
+    return {"summary": summary, "refined_summary": refined_summary, "refine": refine_info, "predict": info,
+            "timings": timings, "report": str(report), "out": str(out)}
+
+
+def summaries_text(result: dict[str, Any]) -> str:
+    """The demo's summary tables, as predicted and as refined, and what refinement changed."""
+    from assembly_sim.evaluation.summary import format_summary
+
+    parts = ["predictions, as predicted:", format_summary(result["summary"])]
+    if result.get("refined_summary"):
+        parts += ["predictions, refined (assembly-sim refine):", format_summary(result["refined_summary"])]
+    info = result.get("refine") or {}
+    if "assemblies" in info:
+        parts.append(f"refine: {info['plausible_before']} of {info['assemblies']} plausible (judged alone) "
+                     f"before, {info['plausible_after']} after; {info['refined']} refined")
+    return "\n".join(parts)

@@ -648,7 +648,9 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
     interrupt[0] = False
     result = demo.run_demo(out, predict, count=1, seed=3, progress=False)
     n = len(procedural.CATEGORIES)  # one assembly per category
-    assert result["summary"]["n_evaluated"] == n and len(calls) == 2 * (n - 1)  # only those left
+    # Only those left of the predictions' evaluation, then the refined predictions' (all of them).
+    assert result["summary"]["n_evaluated"] == n and len(calls) == 2 * (n - 1) + 2 * n
+    assert result["refined_summary"]["n_evaluated"] == n
     assert (out / "evaluation" / "results.jsonl").read_text().startswith(first)
 
 

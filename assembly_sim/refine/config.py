@@ -35,6 +35,7 @@ class RefineConfig:
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
         contact_weight: weight of a near-contact sample (per unit area).
+        floor_weight: the same for a part's face near the floor (a leg that should stand on it).
         anchor_weight: pull back towards the prediction (per unit of squared displacement,
             relative to the part's surface area).
         rotation_anchor_weight: the same for a rotation, measured as the displacement it causes
@@ -44,8 +45,8 @@ class RefineConfig:
         iterations: Gauss-Newton iterations per part when settling, at most.
         joint_iterations: Gauss-Newton iterations of the joint pass (every part moves: an
             overlap moves both of its parts), at most, per stage.
-        stages: when an overlap deeper than ``depth_tolerance`` is left, the anchor gives way by
-            ``stage_factor`` and the solve goes on, at most this many times in all.
+        stages: when an overlap deeper than ``depth_tolerance`` is left, the penetration weight
+            grows by ``stage_factor`` and the solve goes on, at most this many times in all.
         stage_factor: see ``stages``.
         depth_tolerance: see ``stages``.
         step: largest move of one iteration (translation; rotations likewise at the part's radius).
@@ -61,6 +62,7 @@ class RefineConfig:
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
+    floor_weight: float = 1.0
     anchor_weight: float = 0.05
     rotation_anchor_weight: float = 0.05
     settle: bool = False

@@ -94,6 +94,13 @@ def verdict_rank(v: Verdict) -> tuple[bool, bool, bool]:
     return (bool(v.plausible) and clear, bool(v.plausible), clear)
 
 
+def keep_refinement(before: Verdict, after: Verdict) -> bool:
+    """Whether refined poses judged ``after`` replace a prediction judged ``before``: when they
+    are plausible and rank better (:func:`verdict_rank`). A refinement that cannot make the
+    assembly plausible only moves parts away from the prediction, at a risk to its geometry."""
+    return bool(after.plausible) and verdict_rank(after) > verdict_rank(before)
+
+
 def default_order(surfaces: list[PartSurface], poses: np.ndarray) -> list[int]:
     """Bottom to top by each part's lowest point (the order when none is predicted)."""
     return sorted(range(len(surfaces)), key=lambda i: (_lowest(surfaces[i], poses[i]), i))
@@ -146,9 +153,7 @@ def refine_surfaces(
                     cfg.joint_iterations)
         current, iterations = res.poses, iterations + res.iterations
     candidate = after = judge.judge_parts(surfaces, current)
-    # Kept only when it makes the assembly better by the judge: a refinement that cannot make
-    # it plausible or clear of interpenetration only moves parts away from the prediction.
-    refined = verdict_rank(after) > verdict_rank(before)
+    refined = keep_refinement(before, after)
     if not refined:
         current, after = raw, before
     translation = np.linalg.norm(current[:, :3] - raw[:, :3], axis=1)

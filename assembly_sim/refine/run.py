@@ -85,6 +85,12 @@ class RefineRun:
         return statistics.median(times) if times else None
 
 
+def run_record(source: PredictionSource, dataset: Any, config: RefineConfig) -> dict[str, Any]:
+    """What identifies a refine run's inputs (its ``run.json``); ``["fingerprint"]`` sums it up."""
+    return {**run_identity(source, dataset, {"refine_version": VERSION, "config": config.to_json()}),
+            "predictions_spec": source.spec, "dataset": str(Path(dataset.root).resolve())}
+
+
 def partial_dir(out: str | Path) -> Path:
     """Where an unfinished run into ``out`` keeps its results."""
     out = Path(out)
@@ -187,8 +193,7 @@ def refine_dataset(
         raise UserError("dataset has no assemblies", dataset.root)
     out = Path(out)
     skipped = source.check(dataset)
-    run = {**run_identity(source, dataset, {"refine_version": VERSION, "config": config.to_json()}),
-           "predictions_spec": source.spec, "dataset": str(Path(dataset.root).resolve())}
+    run = run_record(source, dataset, config)
     partial = partial_dir(out)
     _prepare(out, partial, run, overwrite)
     result = RefineRun(None, [], n_skipped=len(skipped))

@@ -15,6 +15,7 @@ part movable is the joint pass, where an overlap moves both parts of it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +44,8 @@ class SolveResult:
 def settings(cfg: RefineConfig) -> TermSettings:
     """The term settings of ``cfg``."""
     return TermSettings(cfg.clearance, cfg.hold, cfg.capture, float(np.cos(np.radians(cfg.parallel_deg))),
-                        cfg.penetration_weight, cfg.contact_weight, cfg.physics.contact_distance)
+                        cfg.penetration_weight, cfg.contact_weight, cfg.floor_weight,
+                        cfg.physics.contact_distance)
 
 
 def radius(surface: PartSurface) -> float:
@@ -175,11 +177,11 @@ def solve(
     done = 0
     for stage in range(cfg.stages):
         if stage:
-            # An overlap the anchor held on to: the anchor gives way (the terms weigh more).
+            # An overlap left where the anchors and the contacts pulled against it: it weighs more.
             if max((st.depth for st in states.values()), default=0.0) <= cfg.depth_tolerance:
                 break
-            relax = np.r_[np.full(3, 1.0 / cfg.stage_factor), np.ones(3)]  # translations give way
-            prob.anchor = {i: a * relax for i, a in prob.anchor.items()}
+            prob.terms = dataclasses.replace(
+                prob.terms, penetration_weight=prob.terms.penetration_weight * cfg.stage_factor)
             blocks, states, cost, offsets = prob.measure(rot, t)
         damping = 1e-3
         for _ in range(iterations):

@@ -87,6 +87,7 @@ class TermSettings:
     cos_parallel: float
     penetration_weight: float
     contact_weight: float
+    floor_weight: float
     contact_distance: float
 
 
@@ -292,6 +293,6 @@ def floor_block(i: int, part: Posed, s: TermSettings, grounded: bool) -> Block:
     r = np.where(below, z, z - s.hold)
     rho, fade = _tukey(r, s.capture - s.hold)
     pen_w = s.penetration_weight * np.maximum(part.surface.areas, unit_area(part.surface))
-    w = np.where(below, pen_w, s.contact_weight * part.surface.areas * fade)
-    loss = np.where(below, 0.5 * pen_w * z**2, s.contact_weight * part.surface.areas * rho)
+    w = np.where(below, pen_w, s.floor_weight * part.surface.areas * fade)
+    loss = np.where(below, 0.5 * pen_w * z**2, s.floor_weight * part.surface.areas * rho)
     return Block((i,), (rows,), r[keep], w[keep], loss[keep])

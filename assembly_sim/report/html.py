@@ -9,6 +9,11 @@ offending parts in red) and a table of every assembly, worst first. ``report.jso
 same data (the plots by name and caption).
 Every piece of text that comes from the data is HTML-escaped.
 
+With ``refined`` (the evaluation folder of the same assemblies' refined predictions, ``assembly-sim
+refine``; the demo writes both), the report shows both side by side: a summary table for each,
+and per pictured assembly the prediction, the refined prediction and the refined prediction
+after free settling, with a line of figures for each.
+
 "Worst first" ranks assemblies by the number of offending parts (in a new interpenetrating pair,
 or held by nothing in the jointed mode), then by lower PA, then by higher SCD.
 """
@@ -199,8 +204,10 @@ def build_report(
     max_assemblies: int = 12,
     pictures: bool = True,
     progress: bool = True,
+    refined: str | Path | None = None,
 ) -> tuple[str, dict[str, Any]]:
-    """Build the report of an evaluation folder. Returns ``(html_text, report_json)``."""
+    """Build the report of an evaluation folder (and of its refined predictions' evaluation
+    folder ``refined``, see the module docstring). Returns ``(html_text, report_json)``."""
     out = Path(out_dir)
     if not (out / results.RESULTS).is_file():
         raise UserError("no results.jsonl: not an 'assembly-sim evaluate' output folder", out)
@@ -218,6 +225,15 @@ def build_report(
     table = summary.summary_rows(means)
     has_physics = any(r.get("physics") for r in records)
     ranked = sorted(records, key=_badness)
+    refined_records, refined_details, refined_table = {}, {}, None
+    if refined is not None:
+        refined_dir = Path(refined)
+        if not (refined_dir / results.RESULTS).is_file():
+            raise UserError("no results.jsonl: not an 'assembly-sim evaluate' output folder", refined_dir)
+        refined_records = {r["id"]: r for r in results.read_records(refined_dir)}
+        refined_details = results.read_details(refined_dir)
+        refined_means = summary.summarize(list(refined_records.values()))
+        refined_table = summary.summary_rows(refined_means)
 
     plot_specs = [
         ("part_cd", "Part chamfer distances", lambda: plots.part_cd_histogram(records, threshold, mode))
@@ -242,7 +258,8 @@ def build_report(
         else:
             chosen = [r for r in ranked if r["id"] in ds][:max_assemblies]
             for rec in tqdm(chosen, desc="report pictures", unit="asm", leave=False, disable=not progress):
-                card, info = _card(out, run, ds, rec, details.get(rec["id"]))
+                card, info = _card(out, run, ds, rec, details.get(rec["id"]),
+                                   refined_records.get(rec["id"]), refined_details.get(rec["id"]))
                 cards.append(card)
                 pictured.append(info)
 
@@ -263,6 +280,9 @@ def build_report(
         "pictures": pictured,
         "assemblies": rows,
     }
+    if refined_table is not None:
+        report["refined"] = {"folder": str(refined), "summary": refined_means, "table": refined_table,
+                             "assemblies": [summary.record_row(r) for r in refined_records.values()]}
     opts = ", ".join(f"{k}={v}" for k, v in options.items())
     shown = rows[:MAX_TABLE_ROWS]
     more = f" (first {MAX_TABLE_ROWS} of {len(rows)})" if len(rows) > MAX_TABLE_ROWS else ""
@@ -282,6 +302,16 @@ def build_report(
         "new interpenetration: a pair deeper than the ground truth's own; interpenetrating: any "
         "pair past the thresholds (the ground truth's are the product's own joints).</p>",
         _summary_table(table),
+    ]
+    if refined_table is not None:
+        parts += [
+            "<h2>Summary, refined predictions</h2>",
+            '<p class="note">The same predictions after physics-aware refinement (assembly-sim refine: '
+            "each part moved a little, overlaps pushed apart, near contacts closed, parts lowered onto "
+            "their supports; kept only where the judge rates it better), judged the same way.</p>",
+            _summary_table(refined_table),
+        ]
+    parts += [
         "<h2>Plots</h2>",
         f'<div class="plots">{"".join(plot_html)}</div>',
     ]
@@ -289,7 +319,9 @@ def build_report(
         parts += [
             f"<h2>Worst assemblies ({len(cards)} of {len(records)})</h2>",
             '<p class="note">Ground truth, prediction as placed (lowered onto the ground), and after '
-            "free settling; parts in a new interpenetration or held by nothing in red.</p>",
+            "free settling (with refined predictions: the prediction, the refined prediction and the "
+            "refined prediction after free settling); parts in a new interpenetration or held by "
+            "nothing in red.</p>",
             f'<p class="note">{html.escape(picture_note)}</p>' if picture_note else "",
             *cards,
         ]
@@ -301,7 +333,27 @@ def build_report(
     return "\n".join(parts), jsonable(report)
 
 
-def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[str, dict[str, Any]]:
+def _figures(rec: dict, off: dict[str, list[int]], labels: list[str], prefix: str = "") -> list[str]:
+    """A card's lines of figures for one evaluation record (HTML for the offending parts)."""
+    geo = rec["geometry"]
+    p = (rec.get("physics") or {}).get("prediction")
+    lines = [f"{prefix}SCD {_fmt(geo['scd'])} · PA {_fmt(geo['pa'])} · SR {_fmt(geo['sr'])} · "
+             f"KT {_fmt(geo['kt'])}"]
+    if p:
+        lines.append(prefix + " · ".join(
+            f"{m['title']} {_fmt(len(p.get(k) or []) if m['lists'] else p.get(k), 4)}"
+            for k, m in RECORD_FIELDS.items() if m["table"]
+        ))
+        for meta in OFFENDING.values():
+            if off[meta["rate"]]:
+                names = ", ".join(f"{i} ({labels[i]})" for i in off[meta["rate"]])
+                lines.append(f'<span class="bad">{html.escape(prefix + meta["offending"])}: '
+                             f'{html.escape(names)}</span>')
+    return lines
+
+
+def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None, refined: dict | None = None,
+          refined_det: dict | None = None) -> tuple[str, dict[str, Any]]:
     asm = ds.get(rec["id"])
     off = offending_parts(rec)
     bad = sorted(set().union(*off.values()))
@@ -311,25 +363,27 @@ def _card(out: Path, run: dict, ds: Any, rec: dict, det: dict | None) -> tuple[s
     if before is None:
         before = _prediction_poses(out, run, asm)
         after = None
-    geo = rec["geometry"]
     p = (rec.get("physics") or {}).get("prediction")
-    lines = [
-        f"SCD {_fmt(geo['scd'])} · PA {_fmt(geo['pa'])} · SR {_fmt(geo['sr'])} · KT {_fmt(geo['kt'])}",
-    ]
-    if p:
-        lines.append(" · ".join(
-            f"{m['title']} {_fmt(len(p.get(k) or []) if m['lists'] else p.get(k), 4)}"
-            for k, m in RECORD_FIELDS.items() if m["table"]
-        ))
-        labels = [asm.parts[i].label or "part" for i in range(asm.n_parts)]
-        for meta in OFFENDING.values():
-            if off[meta["rate"]]:
-                names = ", ".join(f"{i} ({labels[i]})" for i in off[meta["rate"]])
-                lines.append(f'<span class="bad">{meta["offending"]}: {html.escape(names)}</span>')
+    labels = [asm.parts[i].label or "part" for i in range(asm.n_parts)]
+    lines = _figures(rec, off, labels)
+    refined_poses = refined_after = None
+    refined_bad: list[int] = []
+    if refined is not None:
+        refined_off = offending_parts(refined)
+        refined_bad = sorted(set().union(*refined_off.values()))
+        lines += _figures(refined, refined_off, labels, prefix="refined: ")
+        r_det = (refined_det or {}).get("prediction") or {}
+        refined_poses = r_det.get("start_poses") or None
+        refined_after = r_det.get("final_poses_free") or None
     if pred_det.get("exploded"):
         lines.append('<span class="bad">the simulation blew up (reported as unstable)</span>')
     if before is None:
         picture = '<p class="note">no predicted poses available for a picture</p>'
+    elif refined_poses is not None:
+        png = plots.refined_picture(
+            asm, np.asarray(before, dtype=np.float64), bad, np.asarray(refined_poses, dtype=np.float64),
+            None if refined_after is None else np.asarray(refined_after, dtype=np.float64), refined_bad)
+        picture = _img(png, f"assembly {rec['id']}: prediction and refined prediction")
     else:
         stopped = bool((p or {}).get("free_truncated"))
         png = plots.assembly_picture(
@@ -351,9 +405,13 @@ def write_report(
     max_assemblies: int = 12,
     pictures: bool = True,
     progress: bool = True,
+    refined: str | Path | None = None,
 ) -> Path:
-    """Write ``report.html`` and ``report.json`` into the evaluation folder; returns the HTML path."""
-    text, data = build_report(out_dir, dataset, max_assemblies, pictures, progress)
+    """Write ``report.html`` and ``report.json`` into the evaluation folder; returns the HTML path.
+
+    ``refined``: the evaluation folder of the refined predictions, shown beside (see
+    :func:`build_report`)."""
+    text, data = build_report(out_dir, dataset, max_assemblies, pictures, progress, refined)
     out = Path(out_dir)
     atomic_io.write_json(out / "report.json", data)
     return atomic_io.write_text(out / "report.html", text)

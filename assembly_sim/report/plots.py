@@ -248,16 +248,53 @@ def assembly_picture(
     ]
     if after is not None:
         panels_spec.append((after_title, after, offending))
-    # Ground truth and prediction share one camera, and the settled scene too while it stays
-    # roughly in that frame; parts that fell far (or an exploded simulation) get their own.
-    ref = [p for _, p, _ in panels_spec[:2] if _finite(p)]
+    return panels_picture(assembly, panels_spec, 2, size, renderer)
+
+
+def refined_picture(
+    assembly: Assembly,
+    before: np.ndarray,
+    offending: Sequence[int],
+    refined: np.ndarray,
+    refined_after: np.ndarray | None,
+    refined_offending: Sequence[int],
+    size: int = 300,
+    renderer: str = "auto",
+    after_title: str = "refined, after free settling",
+) -> bytes:
+    """PNG of four panels: ground truth, prediction, refined prediction (``assembly-sim refine``)
+    and the refined prediction after free settling (three without it); offending parts red."""
+    panels_spec: list[tuple[str, np.ndarray | None, Sequence[int]]] = [
+        ("ground truth", assembly.poses, []),
+        ("prediction", before, offending),
+        ("refined", refined, refined_offending),
+    ]
+    if refined_after is not None:
+        panels_spec.append((after_title, refined_after, refined_offending))
+    return panels_picture(assembly, panels_spec, 3, size, renderer)
+
+
+def panels_picture(
+    assembly: Assembly,
+    panels_spec: list[tuple[str, np.ndarray | None, Sequence[int]]],
+    shared: int,
+    size: int = 300,
+    renderer: str = "auto",
+) -> bytes:
+    """PNG of one row of labelled panels ``(title, poses, offending parts)``.
+
+    The first ``shared`` panels share one camera, and the later ones too while they stay
+    roughly in that frame; parts that fell far (or an exploded simulation) get their own.
+    """
+    ref = [p for _, p, _ in panels_spec[:shared] if _finite(p)]
     ref_lo, ref_hi = _bounds(assembly, ref)
     frames = [(ref_lo, ref_hi)] * len(panels_spec)
-    if after is not None and _finite(after):
-        a_lo, a_hi = _bounds(assembly, [after])
-        margin = 0.25 * float(np.max(ref_hi - ref_lo))
-        if np.any(a_lo < ref_lo - margin) or np.any(a_hi > ref_hi + margin):
-            frames[2] = (a_lo, a_hi)
+    for k, (_, poses, _) in enumerate(panels_spec[shared:], start=shared):
+        if poses is not None and _finite(poses):
+            a_lo, a_hi = _bounds(assembly, [poses])
+            margin = 0.25 * float(np.max(ref_hi - ref_lo))
+            if np.any(a_lo < ref_lo - margin) or np.any(a_hi > ref_hi + margin):
+                frames[k] = (a_lo, a_hi)
     panels = []
     for (title, poses, bad), (lo, hi) in zip(panels_spec, frames, strict=True):
         if not _finite(poses):
