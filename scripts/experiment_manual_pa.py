@@ -13,7 +13,9 @@
 4. ``assembly-sim evaluate`` each with physics (``--workers`` = ``--jobs``), so every row carries
    the geometric metrics and the interpenetration / welded / free stability rates of the
    predictions beside those of the ground truth;
-5. print the results as a Markdown table (the README's) and the wall time of every stage.
+5. with ``--refine``, ``assembly-sim refine`` each variant's predictions (physics-aware
+   refinement, no ground truth) and evaluate them alike: a ", refined" row beside each;
+6. print the results as a Markdown table (the README's) and the wall time of every stage.
 
 Every step resumes: rerunning after an interruption redoes only what is missing (finished
 training runs are kept; predictions and evaluations are redone, they take minutes).
@@ -120,6 +122,8 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="training runs (and evaluation workers) at once")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads of each training run")
     ap.add_argument("--no-physics", action="store_true", help="geometric metrics only")
+    ap.add_argument("--refine", action="store_true",
+                    help="also refine each variant's predictions (assembly-sim refine) and evaluate them")
     ap.add_argument("--models", default=",".join(MODELS),
                     help=f"models to train and evaluate, comma-separated (default {','.join(MODELS)})")
     ap.add_argument("--use", action="append", default=[], metavar="MODEL=CHECKPOINT",
@@ -178,6 +182,14 @@ def main() -> None:
         timings[f"evaluate {tag}"] = cli("evaluate", data["test"], "--predictions", pred, "--out", out,
                                          *physics, "--overwrite", "--no-progress")
         rows.append((label, json.loads((out / "summary.json").read_text())))
+        if args.refine:
+            refined = work / "predictions" / f"{tag}_refined.json"
+            timings[f"refine {tag}"] = cli("refine", data["test"], "--predictions", pred, "--out", refined,
+                                           "--workers", args.jobs, "--overwrite", "--no-progress")
+            out = work / "results" / f"{tag}_refined"
+            timings[f"evaluate {tag} refined"] = cli("evaluate", data["test"], "--predictions", refined,
+                                                     "--out", out, *physics, "--overwrite", "--no-progress")
+            rows.append((f"{label}, refined", json.loads((out / "summary.json").read_text())))
     print()
     print(markdown_table(rows))
     print("\nwall times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()))

@@ -36,8 +36,10 @@ class RefineConfig:
             against ``contact_weight`` for a near-contact sample.
         contact_weight: weight of a near-contact sample (per unit area).
         floor_weight: the same for a part's face near the floor (a leg that should stand on it).
+        contact_share: a near contact weighs as if it covered at least this share of the smaller
+            part's surface (a joint is a small part of it; the anchor would otherwise win).
         anchor_weight: pull back towards the prediction (per unit of squared displacement,
-            relative to the part's surface area).
+            relative to the mean surface area of the assembly's parts).
         rotation_anchor_weight: the same for a rotation, measured as the displacement it causes
             at the part's RMS radius.
         settle: first settle each part, in the manual's order, onto the parts placed before it
@@ -46,7 +48,8 @@ class RefineConfig:
         joint_iterations: Gauss-Newton iterations of the joint pass (every part moves: an
             overlap moves both of its parts), at most, per stage.
         stages: when an overlap deeper than ``depth_tolerance`` is left, the penetration weight
-            grows by ``stage_factor`` and the solve goes on, at most this many times in all.
+            grows by ``stage_factor`` and the solve goes on (the contact weight likewise when a
+            near contact is left open), at most this many times in all.
         stage_factor: see ``stages``.
         depth_tolerance: see ``stages``.
         step: largest move of one iteration (translation; rotations likewise at the part's radius).
@@ -62,7 +65,8 @@ class RefineConfig:
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
-    floor_weight: float = 1.0
+    floor_weight: float = 20.0
+    contact_share: float = 0.2
     anchor_weight: float = 0.05
     rotation_anchor_weight: float = 0.05
     settle: bool = False

@@ -44,7 +44,7 @@ class SolveResult:
 def settings(cfg: RefineConfig) -> TermSettings:
     """The term settings of ``cfg``."""
     return TermSettings(cfg.clearance, cfg.hold, cfg.capture, float(np.cos(np.radians(cfg.parallel_deg))),
-                        cfg.penetration_weight, cfg.contact_weight, cfg.floor_weight,
+                        cfg.penetration_weight, cfg.contact_weight, cfg.floor_weight, cfg.contact_share,
                         cfg.physics.contact_distance)
 
 
@@ -73,7 +73,7 @@ def _bounded(rot: np.ndarray, t: np.ndarray, rot0: np.ndarray, t0: np.ndarray, c
     return rot, t
 
 
-CONVERGED = 1e-3  # a step that lowers the cost by less than this fraction ends the stage
+CONVERGED = 1e-5  # a step that lowers the cost by less than this fraction ends the stage
 
 
 class Problem:
@@ -93,7 +93,10 @@ class Problem:
         self.radius = {i: radius(surfaces[i]) for i in self.movable}
         # Per part and degree of freedom (translation, then rotation at the part's radius).
         weights = np.r_[np.full(3, cfg.anchor_weight), np.full(3, cfg.rotation_anchor_weight)]
-        self.anchor = {i: weights * surfaces[i].area for i in self.movable}
+        # The same for every part (the parts' mean area): a big part held harder than the small
+        # ones around it would make them move to it (legs up to a top floating above them).
+        mean_area = float(np.mean([surfaces[i].area for i in self.present]))
+        self.anchor = {i: weights * mean_area for i in self.movable}
         self.directions: dict[tuple[int, int], np.ndarray] = {}  # per overlapping pair, kept
         moving = set(self.movable)
         self.pairs = [(a, b) for k, a in enumerate(self.present) for b in self.present[k + 1:]
@@ -177,11 +180,16 @@ def solve(
     done = 0
     for stage in range(cfg.stages):
         if stage:
-            # An overlap left where the anchors and the contacts pulled against it: it weighs more.
-            if max((st.depth for st in states.values()), default=0.0) <= cfg.depth_tolerance:
+            # An overlap left, or a near contact left open, where the anchors and the other
+            # terms pulled against it: it weighs more.
+            deep = max((st.depth for st in states.values()), default=0.0) > cfg.depth_tolerance
+            gaping = any(st.open for st in states.values())
+            if not (deep or gaping):
                 break
+            terms = prob.terms
             prob.terms = dataclasses.replace(
-                prob.terms, penetration_weight=prob.terms.penetration_weight * cfg.stage_factor)
+                terms, penetration_weight=terms.penetration_weight * (cfg.stage_factor if deep else 1.0),
+                contact_weight=terms.contact_weight * (cfg.stage_factor if gaping else 1.0))
             blocks, states, cost, offsets = prob.measure(rot, t)
         damping = 1e-3
         for _ in range(iterations):

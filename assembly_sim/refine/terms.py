@@ -45,6 +45,7 @@ from assembly_sim.physics.surface_query import FLUSH_DISTANCE
 from assembly_sim.refine.queries import queries
 
 VERTICAL_COS = float(np.cos(np.radians(10.0)))
+MAX_BOOST = 50.0
 
 
 @dataclass
@@ -88,6 +89,7 @@ class TermSettings:
     penetration_weight: float
     contact_weight: float
     floor_weight: float
+    contact_share: float
     contact_distance: float
 
 
@@ -207,7 +209,7 @@ class Block:
 
 
 def _block(side: _Side, i: int, ci: np.ndarray, j: int, cj: np.ndarray, s: TermSettings,
-           unit_area: float) -> Block:
+           unit_area: float, part_area: float) -> Block:
     """Penetration and contact residuals of samples of part ``i`` measured against part ``j``.
 
     Moving ``i`` by ``(dt, dw)`` about its centre ``ci`` moves a sample ``p`` by
@@ -222,12 +224,20 @@ def _block(side: _Side, i: int, ci: np.ndarray, j: int, cj: np.ndarray, s: TermS
     w[pen] = s.penetration_weight * np.maximum(side.areas[pen], unit_area)
     loss[pen] = 0.5 * w[pen] * r[pen] ** 2
     rho, fade = _tukey(r[contact], s.capture - s.hold)
-    w[contact] = s.contact_weight * side.areas[contact] * fade
-    loss[contact] = s.contact_weight * side.areas[contact] * rho
+    boost = _boost(s, part_area, float(side.areas[contact].sum()))
+    w[contact] = boost * s.contact_weight * side.areas[contact] * fade
+    loss[contact] = boost * s.contact_weight * side.areas[contact] * rho
     n, p = side.n[keep], side.world[keep]
     rows_i = np.concatenate([n, np.cross(p - ci, n)], axis=1)
     rows_j = -np.concatenate([n, np.cross(p - cj, n)], axis=1)
     return Block((i, j), (rows_i, rows_j), r[keep], w[keep], loss[keep])
+
+
+def _boost(s: TermSettings, part_area: float, contact_area: float) -> float:
+    """How much more a near contact's samples weigh: a joint is a small part of a part's surface
+    (a leg's end under a seat), so it weighs as if it were at least ``contact_share`` of the
+    (smaller) part's area, or the anchor would hold the part off it."""
+    return float(np.clip(s.contact_share * part_area / max(contact_area, 1e-12), 1.0, MAX_BOOST))
 
 
 def unit_area(surface: PartSurface) -> float:
@@ -238,11 +248,18 @@ def unit_area(surface: PartSurface) -> float:
 @dataclass
 class PairState:
     """What a pair's residuals say about it: ``depth`` (the deepest way out of a sample inside
-    the other part, along the pair's direction) and ``facing_area`` (area of samples of either
-    part in face contact within the judge's contact distance)."""
+    the other part, along the pair's direction), ``facing_area`` (area of samples of either
+    part in face contact within the judge's contact distance) and ``gap`` (the smallest
+    clearance of a sample facing the other part: inf when none faces it within the capture)."""
 
     depth: float = 0.0
     facing_area: float = 0.0
+    gap: float = float("inf")
+
+    @property
+    def open(self) -> bool:
+        """A near contact not yet closed: faces facing each other, none within the contact distance."""
+        return self.facing_area == 0.0 and np.isfinite(self.gap)
 
 
 def pair_blocks(
@@ -275,24 +292,29 @@ def pair_blocks(
             continue
         state.depth = max(state.depth, float(-side.sd.min(initial=0.0)))
         state.facing_area += float(side.areas[side.facing & (side.sd <= s.contact_distance)].sum())
-        blocks.append(_block(side, x, px.t, y, py.t, s, unit_area(px.surface)))
+        state.gap = min(state.gap, float(side.sd[side.facing & (side.sd > 0)].min(initial=np.inf)))
+        blocks.append(_block(side, x, px.t, y, py.t, s, unit_area(px.surface),
+                             min(a.surface.area, b.surface.area)))
     return blocks, state
 
 
 def floor_block(i: int, part: Posed, s: TermSettings, grounded: bool) -> Block:
     """Floor residuals of part ``i``: below the floor pushed up; a grounded part's downward faces
-    near the floor pulled onto it."""
+    near the floor pulled down onto it."""
     world = part.world_points
     z = world[:, 2]
     below = z < 0.0
     down = part.world_normals[:, 2] <= -s.cos_parallel
-    pull = grounded & down & (z > s.hold) & (z < s.capture) & (part.surface.areas > 0)
+    # No dead zone at the floor: a part that stands on it stays on it (what moves to close a
+    # gap above it is the part above).
+    pull = grounded & down & (z > s.clearance) & (z < s.capture) & (part.surface.areas > 0)
     keep = below | pull
     up = np.tile([0.0, 0.0, 1.0], (int(keep.sum()), 1))
     rows = np.concatenate([up, np.cross(world[keep] - part.t, up)], axis=1)
-    r = np.where(below, z, z - s.hold)
-    rho, fade = _tukey(r, s.capture - s.hold)
+    r = np.where(below, z, z - s.clearance)
+    rho, fade = _tukey(r, s.capture - s.clearance)
     pen_w = s.penetration_weight * np.maximum(part.surface.areas, unit_area(part.surface))
-    w = np.where(below, pen_w, s.floor_weight * part.surface.areas * fade)
-    loss = np.where(below, 0.5 * pen_w * z**2, s.floor_weight * part.surface.areas * rho)
+    pull_w = _boost(s, part.surface.area, float(part.surface.areas[pull].sum())) * s.floor_weight
+    w = np.where(below, pen_w, pull_w * part.surface.areas * fade)
+    loss = np.where(below, 0.5 * pen_w * z**2, pull_w * part.surface.areas * rho)
     return Block((i,), (rows,), r[keep], w[keep], loss[keep])

@@ -1,0 +1,153 @@
+"""Physics-aware refinement (assembly_sim.refine): known answers on small scenes, and its promises.
+
+The scenes are built with the project's conventions (normalised: the shape's diagonal is 1, it
+stands on z = 0), so the distances below are the judge's: interpenetration beyond 0.005 deep,
+contact within 0.005. The ground truth is used only to measure, never by the refinement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from assembly_sim import build_assembly
+from assembly_sim import pose as P
+from assembly_sim.datasets import procedural
+from assembly_sim.evaluation.predictions import noisy_poses
+from assembly_sim.metrics import assembly_metrics
+from assembly_sim.physics.config import PhysicsConfig
+from assembly_sim.physics.judge import Judge
+from assembly_sim.refine import RefineConfig, refine_poses
+from tests.common import box_table
+
+STATIC = PhysicsConfig(modes=("jointed",))
+
+
+def _block_and_cube():
+    """A block standing on the floor with a cube resting on it (the ground truth)."""
+    block = trimesh.creation.box((0.5, 0.5, 0.4))
+    block.apply_translation((0, 0, 0.2))
+    cube = trimesh.creation.box((0.2, 0.2, 0.2))
+    cube.apply_translation((0, 0, 0.5))
+    return build_assembly("block_cube", "storage", [(m.vertices, m.faces) for m in (block, cube)],
+                          ["block", "cube"])
+
+
+def _moved(poses: np.ndarray, part: int, dz: float) -> np.ndarray:
+    out = poses.copy()
+    out[part, 2] += dz
+    return out
+
+
+def _judged(asm, poses) -> tuple:
+    """The verdict on ``poses`` judged as evaluate does (the ground truth as reference)."""
+    judge = Judge(STATIC)
+    return judge(asm, poses, judge(asm))
+
+
+def test_a_known_overlap_is_pushed_apart():
+    asm = _block_and_cube()
+    sunk = _moved(asm.poses, 1, -0.02)  # the cube 2 cm into the block
+    assert _judged(asm, sunk).new_interpenetrating_pairs == [[0, 1]]
+    r = refine_poses(asm, sunk, asm.order)
+    assert r.refined and r.after.plausible and r.after.interpenetrating_pairs == []
+    v = _judged(asm, r.poses)
+    assert v.plausible and v.max_penetration_depth < 0.001
+    # Apart along the overlap (up), by about its depth, without turning.
+    assert r.poses[1, 2] - sunk[1, 2] > 0.015
+    assert np.abs(r.poses[:, :2] - sunk[:, :2]).max() < 2e-3 and r.rotation_deg.max() < 1.0
+    assert r.translation.max() == pytest.approx(np.linalg.norm(r.poses[:, :3] - sunk[:, :3], axis=1).max())
+
+
+def test_a_known_gap_is_closed_into_a_face_contact():
+    asm = _block_and_cube()
+    hovering = _moved(asm.poses, 1, 0.012)  # 1.2 cm above the block: no contact, not plausible
+    before = _judged(asm, hovering)
+    assert not before.plausible and not before.connected
+    r = refine_poses(asm, hovering, asm.order)
+    v = _judged(asm, r.poses)
+    assert r.refined and v.plausible and v.connected and v.face_contacts
+    gap = r.poses[1, 2] - asm.poses[1, 2]
+    assert 0.0 <= gap < STATIC.contact_distance  # down onto the block, not into it
+    assert v.interpenetrating_pairs == []
+
+
+def test_a_floating_part_is_lowered_onto_its_supports():
+    asm = box_table()
+    top = int(np.argmax(asm.poses[:, 2]))
+    floating = _moved(asm.poses, top, 0.015)  # the table top 1.5 cm above its legs
+    before = _judged(asm, floating)
+    assert not before.plausible and top in before.unrooted_parts
+    r = refine_poses(asm, floating, asm.order)
+    v = _judged(asm, r.poses)
+    assert r.refined and v.plausible and v.rooted and sorted(v.ground_parts) == sorted(set(range(5)) - {top})
+    assert r.poses[top, 2] < floating[top, 2] - 0.01
+    # The legs stay on the floor: the top came down to them, not they up to it.
+    legs = [i for i in range(5) if i != top]
+    assert np.abs(r.poses[legs, :3] - floating[legs, :3]).max() < 3e-3
+
+
+def test_a_plausible_assembly_is_left_as_it_is():
+    asm = box_table()
+    r = refine_poses(asm, asm.poses, asm.order)
+    assert r.before.plausible and r.after.plausible and not r.refined
+    assert np.array_equal(r.poses, asm.poses) and r.translation.max() == 0.0
+
+
+def test_moves_stay_within_the_bounds():
+    asm = _block_and_cube()
+    cfg = RefineConfig(max_translation=0.01, max_rotation_deg=2.0)
+    deep = _moved(asm.poses, 1, -0.05)  # 5 cm deep: more than a part may move
+    r = refine_poses(asm, deep, asm.order, cfg)
+    assert r.translation.max() <= 0.01 + 1e-9 and r.rotation_deg.max() <= 2.0 + 1e-6
+
+
+def _noisy_procedural() -> list[tuple]:
+    rng = np.random.default_rng(7)
+    out = []
+    for category, seed in (("table", 11), ("chair", 12), ("storage", 13)):
+        asm = procedural.generate(category, seed)
+        out.append((asm, noisy_poses(asm, 0.01, rng)))
+    return out
+
+
+def test_pa_and_sr_are_never_worse_on_a_fixed_set():
+    """Noisy ground truth (sigma 0.01) of a few procedural assemblies: the ground truth only
+    measures the result."""
+    plausible_before = plausible_after = 0
+    for asm, poses in _noisy_procedural():
+        r = refine_poses(asm, poses, asm.order)
+        before, after = assembly_metrics(asm, poses), assembly_metrics(asm, r.poses)
+        assert after["pa"] >= before["pa"] and after["sr"] >= before["sr"], asm.id
+        assert after["scd"] <= 1.25 * before["scd"] + 1e-6, asm.id
+        plausible_before += _judged(asm, poses).plausible
+        plausible_after += _judged(asm, r.poses).plausible
+    assert plausible_after > plausible_before
+
+
+def test_refinement_is_deterministic():
+    asm, poses = _noisy_procedural()[0]
+    first = refine_poses(asm, poses, asm.order)
+    second = refine_poses(asm, poses.copy(), list(asm.order))
+    assert np.array_equal(first.poses, second.poses)
+    assert first.summary() | {"seconds": 0} == second.summary() | {"seconds": 0}
+
+
+def test_refined_poses_are_unit_quaternions_and_the_input_is_untouched():
+    asm, poses = _noisy_procedural()[1]
+    kept = poses.copy()
+    r = refine_poses(asm, poses, None)  # no predicted order: bottom to top
+    assert np.array_equal(poses, kept)
+    assert r.poses.shape == poses.shape and np.allclose(np.linalg.norm(r.poses[:, 3:], axis=1), 1.0)
+    assert P.validate_poses(r.poses, asm.n_parts) is None
+
+
+def test_bad_input_is_refused():
+    asm = _block_and_cube()
+    with pytest.raises(ValueError, match="permutation"):
+        refine_poses(asm, asm.poses, [0, 0])
+    with pytest.raises(ValueError):
+        refine_poses(asm, asm.poses[:1], [0])
+    with pytest.raises(ValueError, match="clearance"):
+        RefineConfig(hold=0.01)
