@@ -27,6 +27,10 @@ class ModelConfig:
         dim: feature width D shared by parts, steps and the decoder.
         layers, heads, mlp_ratio, dropout: transformer decoder shape.
         pointnet_channels: widths of the PointNet's 1D convolutions after the 3 input channels.
+        order_size_features: the order model also compares exact sizes: each part's canonical
+            box extents (over all its points) and the box of each difference image's lines.
+            Near-identical parts (a cabinet's top and its 2 cm narrower bottom) differ by less
+            than a max-pool of sampled points or of 8-pixel patches resolves.
         image_encoder: ``"conv"`` (small patch CNN trained from scratch) or ``"dinov2_vits14"``.
         image_size: side of the square step images fed to the encoder (multiple of 16 for
             ``conv``, of 14 for DINOv2).
@@ -63,6 +67,7 @@ class ModelConfig:
     mlp_ratio: float = 4.0
     dropout: float = 0.0
     pointnet_channels: list[int] = field(default_factory=lambda: [64, 64, 64, 128, 1024])
+    order_size_features: bool = False
     image_encoder: str = "conv"
     image_size: int = 112
     conv_channels: list[int] = field(default_factory=lambda: [32, 64, 128])

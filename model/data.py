@@ -276,6 +276,11 @@ class Batch:
         return self.images.float() / 255.0
 
     @property
+    def extents(self) -> torch.Tensor:
+        """``(B, N, 3)`` canonical box extents of each part over all its points (0 for padding)."""
+        return self.points.amax(dim=2) - self.points.amin(dim=2)
+
+    @property
     def n_parts(self) -> list[int]:
         """Real part count of each manual."""
         return self.part_mask.sum(1).tolist()

@@ -37,8 +37,50 @@ def encode_parts(encoder: nn.Module, points: torch.Tensor, part_mask: torch.Tens
     return out
 
 
+# Octaves of the size encoding: the highest resolves about 1% of a size.
+SIZE_FREQUENCIES = 6
+
+
+def size_encoding(sizes: torch.Tensor) -> torch.Tensor:
+    """``(..., C)`` positive sizes -> ``(..., C * (1 + 2 * SIZE_FREQUENCIES))``: logs and their sinusoids."""
+    log = torch.log(sizes.clamp_min(1e-3))
+    freqs = 2.0 ** torch.arange(SIZE_FREQUENCIES, device=sizes.device, dtype=sizes.dtype)
+    angles = (log[..., None] * freqs).flatten(-2)
+    return torch.cat([log, torch.sin(angles), torch.cos(angles)], dim=-1)
+
+
+def line_boxes(images: torch.Tensor) -> torch.Tensor:
+    """``(B, S, 1, H, W)`` step images -> ``(B, S, 4)``: width, height and centre of their lines' box.
+
+    In image fractions; a blank image gives a zero box.
+    """
+    on = images[:, :, 0] > 0
+    h, w = on.shape[-2:]
+
+    def span(mask: torch.Tensor, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = torch.arange(n, device=mask.device, dtype=images.dtype)
+        lo = torch.where(mask, idx, torch.full_like(idx, n)).amin(-1)
+        hi = torch.where(mask, idx, torch.full_like(idx, -1)).amax(-1)
+        any_ = mask.any(-1)
+        size = torch.where(any_, (hi - lo + 1) / n, torch.zeros_like(lo))
+        centre = torch.where(any_, (hi + lo + 1) / (2 * n), torch.zeros_like(lo))
+        return size, centre
+
+    width, cx = span(on.any(-2), w)
+    height, cy = span(on.any(-1), h)
+    return torch.stack([width, height, cx, cy], dim=-1)
+
+
+def _size_mlp(inputs: int, dim: int) -> nn.Module:
+    return nn.Sequential(nn.Linear(inputs, dim), nn.ReLU(inplace=True), nn.Linear(dim, dim))
+
+
 class OrderModel(nn.Module):
-    """Part and step encoders whose features are aligned by contrastive learning."""
+    """Part and step encoders whose features are aligned by contrastive learning.
+
+    With ``order_size_features`` each side also embeds an exact size: a part's canonical box
+    extents, a step's line box (:func:`line_boxes`), added to its feature before normalising.
+    """
 
     def __init__(self, cfg: ModelConfig, pretrained: bool = True) -> None:
         super().__init__()
@@ -47,18 +89,35 @@ class OrderModel(nn.Module):
         self.temperature = cfg.order_temperature
         self.multi_part = cfg.multi_part
         self.normalize = cfg.order_normalize
+        width = 1 + 2 * SIZE_FREQUENCIES
+        self.part_size = _size_mlp(3 * width, cfg.dim) if cfg.order_size_features else None
+        self.step_size = _size_mlp(2 * width + 2, cfg.dim) if cfg.order_size_features else None
 
     def forward(
-        self, points: torch.Tensor, part_mask: torch.Tensor, images: torch.Tensor, step_mask: torch.Tensor
+        self,
+        points: torch.Tensor,
+        part_mask: torch.Tensor,
+        images: torch.Tensor,
+        step_mask: torch.Tensor,
+        extents: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Part features ``(B, N, D)`` and max-pooled step features ``(B, S, D)``.
 
         Args:
             points: ``(B, N, P, 3)`` canonical part points; ``part_mask (B, N)`` marks real parts.
             images: ``(B, S, 1, H, W)`` step images in [0, 1]; ``step_mask (B, S)`` real steps.
+            extents: ``(B, N, 3)`` part box extents (:attr:`model.data.Batch.extents`), needed
+                with ``order_size_features``.
         """
         parts = encode_parts(self.part_encoder, points, part_mask)
         steps = self.step_encoder(images, step_mask).amax(dim=2)
+        if self.part_size is not None:
+            if extents is None:
+                raise ValueError("this order model compares sizes: extents are required")
+            parts = parts + self.part_size(size_encoding(extents)) * part_mask[..., None]
+            box = line_boxes(images)
+            step_in = torch.cat([size_encoding(box[..., :2]), box[..., 2:]], dim=-1)
+            steps = steps + self.step_size(step_in) * step_mask[..., None]
         if self.normalize:
             parts, steps = F.normalize(parts, dim=-1), F.normalize(steps, dim=-1)
         return parts, steps
@@ -202,12 +261,13 @@ def predict_steps(
     images: torch.Tensor,
     step_mask: torch.Tensor,
     sinkhorn_iters: int = 0,
+    extents: torch.Tensor | None = None,
 ) -> list[np.ndarray]:
     """Predicted step of every part of every manual in the batch (a list of ``(N_b,)`` arrays).
 
     In multi-part mode each group is assigned a step and all its members share it.
     """
-    parts, steps = model(points, part_mask, images, step_mask)
+    parts, steps = model(points, part_mask, images, step_mask, extents)
     units, umask, unit_of_part = unit_features(parts, part_mask, group_ids, model.multi_part)
     sim = similarity(units, steps, model.temperature).cpu().numpy()
     umask_np, smask_np = umask.cpu().numpy(), step_mask.cpu().numpy()

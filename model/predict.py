@@ -82,6 +82,7 @@ def infer_batch(
             images,
             batch.step_mask,
             cfg.model.sinkhorn_iters,
+            batch.extents,
         )
         input_steps = torch.full_like(batch.gt_steps, -1)
         for b, s in enumerate(steps_list):

@@ -56,7 +56,7 @@ def order_step(
         step_mask = torch.zeros_like(batch.step_mask)
         step_mask[bi, si] = True
     pts = subsample_points(batch.points, cfg.data.encoder_points, gen)
-    parts, steps = model(pts, part_mask, batch.float_images(), step_mask)
+    parts, steps = model(pts, part_mask, batch.float_images(), step_mask, batch.extents)
     loss, acc = info_nce(parts[bi, pi], steps[bi, si], core.temperature)
     return {"loss": loss, "acc": acc}
 
@@ -107,6 +107,7 @@ def validate_order(model: nn.Module, loader: Any, cfg: RunConfig, device: torch.
             batch.float_images(),
             batch.step_mask,
             cfg.model.sinkhorn_iters,
+            batch.extents,
         )
         for b, steps in enumerate(pred):
             n = len(steps)
@@ -188,6 +189,7 @@ def predicted_steps_for(
                 batch.float_images(),
                 batch.step_mask,
                 cfg.model.sinkhorn_iters,
+                batch.extents,
             )
             for i, s in zip(batch.ids, steps, strict=True):
                 out[i] = [int(v) for v in s]

@@ -120,16 +120,17 @@ def _class_samples(rng: np.random.Generator, n_manuals: int, size: int) -> list[
     return out
 
 
-def test_order_model_recovers_a_known_permutation():
+@pytest.mark.parametrize("sizes", [False, True], ids=["features", "with-size-features"])
+def test_order_model_recovers_a_known_permutation(sizes):
     torch.manual_seed(0)
-    cfg = tiny_config()
+    cfg = tiny_config(order_size_features=sizes)
     model = OrderModel(cfg.model)
     opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
     rng = np.random.default_rng(0)
     gen = torch.Generator().manual_seed(0)
     for _ in range(60):
         batch = collate(_class_samples(rng, 8, cfg.model.image_size))
-        parts, steps = model(batch.points, batch.part_mask, batch.float_images(), batch.step_mask)
+        parts, steps = model(batch.points, batch.part_mask, batch.float_images(), batch.step_mask, batch.extents)
         loss, _ = info_nce_loss(
             parts, steps, batch.part_mask, batch.gt_steps, batch.group_ids, model.temperature, gen
         )
@@ -139,16 +140,32 @@ def test_order_model_recovers_a_known_permutation():
     model.eval()
     test = collate(_class_samples(np.random.default_rng(123), 16, cfg.model.image_size))
     pred = predict_steps(
-        model, test.points, test.part_mask, test.group_ids, test.float_images(), test.step_mask
+        model, test.points, test.part_mask, test.group_ids, test.float_images(), test.step_mask, 0, test.extents
     )
     acc = np.mean([np.mean(p == test.gt_steps[b, : len(p)].numpy()) for b, p in enumerate(pred)])
     assert acc >= 0.95, acc
-    parts, steps = model(test.points, test.part_mask, test.float_images(), test.step_mask)
+    parts, steps = model(test.points, test.part_mask, test.float_images(), test.step_mask, test.extents)
     assert similarity(parts, steps, model.temperature).shape == (
         16,
         test.part_mask.shape[1],
         test.step_mask.shape[1],
     )
+
+
+def test_line_boxes_measure_the_lines_of_each_step_image():
+    from model.order import line_boxes
+
+    images = torch.zeros(1, 2, 1, 10, 20)
+    images[0, 0, 0, 2:5, 4:14] = 1.0
+    assert_close(line_boxes(images), torch.tensor([[[0.5, 0.3, 0.45, 0.35], [0.0, 0.0, 0.0, 0.0]]]))
+
+
+def test_size_features_need_the_extents():
+    cfg = tiny_config(order_size_features=True)
+    batch = collate(_class_samples(np.random.default_rng(0), 2, cfg.model.image_size))
+    assert_close(batch.extents[batch.part_mask], (batch.points.amax(2) - batch.points.amin(2))[batch.part_mask])
+    with pytest.raises(ValueError, match="extents are required"):
+        OrderModel(cfg.model)(batch.points, batch.part_mask, batch.float_images(), batch.step_mask)
 
 
 def test_equivalent_parts_take_their_group_steps_in_index_order():

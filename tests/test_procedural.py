@@ -337,3 +337,11 @@ def test_fit_budget_reduces_in_order():
     assert builder.fit_budget(2, {"x": 3}, [("x", 0)], 20) == {"x": 3}
     with pytest.raises(builder.DoesNotFit):
         builder.fit_budget(8, {"slats": 6}, [("slats", 2)], 9)
+
+
+def test_a_nearly_sharp_corner_is_drawn_sharp():
+    """desk seed 370 drew a 0.01 mm corner radius, whose arc the convex-ring check refused."""
+    from assembly_sim.datasets.procedural.components import MIN_CORNER, slab
+
+    assert len(slab(0.8, 0.5, 0.02, corner=MIN_CORNER / 100).vertices) == 8
+    assert procedural.generate("desk", 370).n_parts >= 2

@@ -55,9 +55,19 @@ def four(
     return [b.add(shape, label, at=(sx * x, sy * y, z), joins=joins) for sy in (-1, 1) for sx in (-1, 1)]
 
 
+# Rounded corners smaller than this (metres) are drawn sharp.
+MIN_CORNER = 1e-3
+
+
 def slab(width: float, depth: float, height: float, corner: float = 0.0, bevel: float = 0.0) -> prim.Mesh:
     """A horizontal slab centred at the origin, with rounded vertical edges when ``corner > 0``
-    and its top edges chamfered by ``bevel`` (the underside, where it rests, stays whole)."""
+    and its top edges chamfered by ``bevel`` (the underside, where it rests, stays whole).
+
+    A corner under :data:`MIN_CORNER` is left sharp: its arc's segments would be too short for
+    a ring that must turn strictly at every vertex.
+    """
+    if corner < MIN_CORNER:
+        corner = 0.0
     if bevel <= 0:
         if corner > 0:
             return prim.rounded_slab((width, depth, height), corner)
