@@ -130,7 +130,9 @@ def test_order_model_recovers_a_known_permutation(sizes):
     gen = torch.Generator().manual_seed(0)
     for _ in range(60):
         batch = collate(_class_samples(rng, 8, cfg.model.image_size))
-        parts, steps = model(batch.points, batch.part_mask, batch.float_images(), batch.step_mask, batch.extents)
+        parts, steps = model(
+            batch.points, batch.part_mask, batch.float_images(), batch.step_mask, batch.extents
+        )
         loss, _ = info_nce_loss(
             parts, steps, batch.part_mask, batch.gt_steps, batch.group_ids, model.temperature, gen
         )
@@ -140,7 +142,14 @@ def test_order_model_recovers_a_known_permutation(sizes):
     model.eval()
     test = collate(_class_samples(np.random.default_rng(123), 16, cfg.model.image_size))
     pred = predict_steps(
-        model, test.points, test.part_mask, test.group_ids, test.float_images(), test.step_mask, 0, test.extents
+        model,
+        test.points,
+        test.part_mask,
+        test.group_ids,
+        test.float_images(),
+        test.step_mask,
+        0,
+        test.extents,
     )
     acc = np.mean([np.mean(p == test.gt_steps[b, : len(p)].numpy()) for b, p in enumerate(pred)])
     assert acc >= 0.95, acc
@@ -163,7 +172,9 @@ def test_line_boxes_measure_the_lines_of_each_step_image():
 def test_size_features_need_the_extents():
     cfg = tiny_config(order_size_features=True)
     batch = collate(_class_samples(np.random.default_rng(0), 2, cfg.model.image_size))
-    assert_close(batch.extents[batch.part_mask], (batch.points.amax(2) - batch.points.amin(2))[batch.part_mask])
+    assert_close(
+        batch.extents[batch.part_mask], (batch.points.amax(2) - batch.points.amin(2))[batch.part_mask]
+    )
     with pytest.raises(ValueError, match="extents are required"):
         OrderModel(cfg.model)(batch.points, batch.part_mask, batch.float_images(), batch.step_mask)
 
@@ -187,6 +198,7 @@ def test_multi_part_manuals_assign_one_step_per_group():
     batch = collate([make_sample(asm, render_manual(asm, multi_part=True), cfg)])
     assert batch.step_mask.sum() == 2
     model = OrderModel(cfg.model).eval()
-    steps = predict_steps(model, batch.points, batch.part_mask, batch.group_ids, batch.float_images(),
-                          batch.step_mask)[0]
+    steps = predict_steps(
+        model, batch.points, batch.part_mask, batch.group_ids, batch.float_images(), batch.step_mask
+    )[0]
     assert sorted(set(steps.tolist())) == [0, 1] and len(set(steps[1:].tolist())) == 1
