@@ -50,7 +50,7 @@ def _torch_options(device: str | None, threads: int | None) -> None:
 
 def _add_generate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("generate", help="generate procedural furniture into a dataset folder")
-    p.add_argument("--category", default="chair", help="chair, table, storage or all")
+    p.add_argument("--category", default="chair", help="chair, table, storage, bench, desk or all")
     p.add_argument("--count", type=int, default=10, help="assemblies per category")
     p.add_argument("--seed", type=int, default=0, help="first seed; assembly k uses seed + k")
     p.add_argument("--out", default=None, help="dataset folder to write (omit to only print a summary)")
@@ -349,7 +349,8 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--predictions", default=None,
                    help="predictions JSON for --agent manual-pa (default: run --checkpoint on --dataset)")
     p.add_argument("--checkpoint", default=None, help="model checkpoint for manual-pa without --predictions")
-    p.add_argument("--category", default="chair", help="procedural furniture: chair, table, storage or all")
+    p.add_argument("--category", default="chair",
+                   help="procedural furniture: chair, table, storage, bench, desk or all")
     p.add_argument("--dataset", default=None, help="dataset folder (instead of procedural furniture)")
     p.add_argument("--episodes", type=int, default=5, help="number of episodes (default 5)")
     p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k (and procedural seed + k)")
