@@ -53,6 +53,13 @@ class RefineConfig:
         stage_factor: see ``stages``.
         depth_tolerance: see ``stages``.
         step: largest move of one iteration (translation; rotations likewise at the part's radius).
+        projection_iterations: iterations of the depenetration program after the joint pass
+            (:mod:`~assembly_sim.refine.projection`; 0: none).
+        keep: the program keeps a face contact within this distance (inside the judge's contact
+            distance).
+        close_price: what the program pays per unit of gap it leaves between faces facing each
+            other within ``capture``, per sample, against 1 per unit of a part's move (taking a
+            part out of another costs 1000, letting a face contact open 20).
         physics: the judge's settings for the verdicts (static check only: no hulls, no
             simulation; judged alone, its joint allowance applies).
     """
@@ -76,6 +83,9 @@ class RefineConfig:
     stage_factor: float = 4.0
     depth_tolerance: float = 0.0005
     step: float = 0.01
+    projection_iterations: int = 6
+    keep: float = 0.004
+    close_price: float = 0.1
     physics: PhysicsConfig = field(default_factory=_static_judge)
 
     def __post_init__(self) -> None:
@@ -84,6 +94,10 @@ class RefineConfig:
             value = getattr(self, name)
             if not value > 0:
                 raise ValueError(f"{name} must be positive, got {value}")
+        if not self.clearance < self.keep < min(self.physics.contact_distance, self.capture):
+            raise ValueError("expected clearance < keep < the contact distance and the capture distance")
+        if self.projection_iterations < 0 or self.close_price < 0:
+            raise ValueError("projection_iterations and close_price must not be negative")
         if not self.clearance < self.hold < min(self.physics.contact_distance, self.capture):
             raise ValueError("expected clearance < hold < the contact distance and the capture distance")
         if self.iterations < 1 or self.joint_iterations < 0:

@@ -37,6 +37,7 @@ from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.surface import PartSurface
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine.config import RefineConfig
+from assembly_sim.refine.projection import project
 from assembly_sim.refine.solver import solve
 
 if TYPE_CHECKING:
@@ -152,6 +153,9 @@ def refine_surfaces(
         res = solve(surfaces, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
                     cfg.joint_iterations)
         current, iterations = res.poses, iterations + res.iterations
+    if cfg.projection_iterations:
+        grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
+        current = project(surfaces, current, anchors, grounded, cfg)
     candidate = after = judge.judge_parts(surfaces, current)
     refined = keep_refinement(before, after)
     if not refined:

@@ -59,7 +59,7 @@ def posed(surface: PartSurface, pose: np.ndarray) -> Posed:
     return Posed(surface, P.quat_to_matrix(pose[3:]), np.asarray(pose[:3], dtype=np.float64))
 
 
-def _bounded(rot: np.ndarray, t: np.ndarray, rot0: np.ndarray, t0: np.ndarray, cfg: RefineConfig):
+def bounded(rot: np.ndarray, t: np.ndarray, rot0: np.ndarray, t0: np.ndarray, cfg: RefineConfig):
     """The pose held within the bounds around the prediction ``(rot0, t0)``."""
     dt = t - t0
     norm = float(np.linalg.norm(dt))
@@ -204,7 +204,7 @@ def solve(
                     d = d * (cfg.step / move)
                 longest = max(longest, min(move, cfg.step))
                 r_new = P.quat_to_matrix(P.axis_angle_to_quat(d[3:])) @ rot[i]
-                new_rot[i], new_t[i] = _bounded(r_new, t[i] + d[:3], prob.rot0[i], prob.t0[i], cfg)
+                new_rot[i], new_t[i] = bounded(r_new, t[i] + d[:3], prob.rot0[i], prob.t0[i], cfg)
             new_blocks, new_states, new_cost, new_offsets = prob.measure(new_rot, new_t)
             if new_cost <= cost:
                 gain = cost - new_cost
