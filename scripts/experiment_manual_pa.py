@@ -14,7 +14,8 @@
    the geometric metrics and the interpenetration / welded / free stability rates of the
    predictions beside those of the ground truth;
 5. with ``--refine``, ``assembly-sim refine`` each variant's predictions (physics-aware
-   refinement, no ground truth) and evaluate them alike: a ", refined" row beside each;
+   refinement, no ground truth) and evaluate them alike: a ", refined" row beside each (but the
+   ground-truth-order upper bound);
 6. print the results as a Markdown table (the README's) and the wall time of every stage.
 
 Every step resumes: rerunning after an interruption redoes only what is missing (finished
@@ -182,7 +183,7 @@ def main() -> None:
         timings[f"evaluate {tag}"] = cli("evaluate", data["test"], "--predictions", pred, "--out", out,
                                          *physics, "--overwrite", "--no-progress")
         rows.append((label, json.loads((out / "summary.json").read_text())))
-        if args.refine:
+        if args.refine and order != "gt":  # the upper bound is a geometric reference
             refined = work / "predictions" / f"{tag}_refined.json"
             timings[f"refine {tag}"] = cli("refine", data["test"], "--predictions", pred, "--out", refined,
                                            "--workers", args.jobs, "--overwrite", "--no-progress")
