@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import linprog
 
 from assembly_sim import pose as P
@@ -36,7 +37,7 @@ from assembly_sim.refine.terms import Posed, _apply_direction, _side, separation
 
 # Samples per side and kind entering the program (the deepest / nearest first): enough to pin a
 # part's face, few enough for a fast program.
-MAX_ROWS = 96
+MAX_ROWS = 32
 # Prices of violating a constraint by a unit length, against 1 per unit of move: a part is
 # taken out of another at almost any cost; a contact is kept unless that forbids it.
 OUT_PRICE = 1000.0
@@ -51,13 +52,13 @@ class _Rows:
     """Linear constraints ``G x >= h`` on the stacked moves ``x`` (6 per movable part), each
     with the price ``w`` of violating it by a unit."""
 
-    g: list[np.ndarray]
+    g: list[sparse.csr_matrix]
     h: list[np.ndarray]
     w: list[np.ndarray]
 
     def add(self, g: np.ndarray, h: np.ndarray, price: float) -> None:
         if len(h):
-            self.g.append(g)
+            self.g.append(sparse.csr_matrix(g))  # a row touches at most two parts' 12 columns
             self.h.append(h)
             self.w.append(np.full(len(h), price))
 
@@ -163,12 +164,12 @@ def project(
             _floor_rows(rows, slot, m, i, parts[i], bool(grounded[i]), cfg)
         if not rows.g:
             break
-        g, h, w = np.concatenate(rows.g), np.concatenate(rows.h), np.concatenate(rows.w)
+        g, h, w = sparse.vstack(rows.g, format="csr"), np.concatenate(rows.h), np.concatenate(rows.w)
         k = len(h)
         # x = u - v with u, v >= 0 and a slack e >= 0 per row: minimise
         # sum(scale * (u + v)) + sum(w * e) subject to G (u - v) + e >= h.
         cost = np.concatenate([scale, scale, w])
-        a_ub = np.concatenate([-g, g, -np.eye(k)], axis=1)
+        a_ub = sparse.hstack([-g, g, -sparse.identity(k)], format="csc")
         step = TRUST / scale
         bounds = [(0.0, b) for b in np.r_[step, step]] + [(0.0, None)] * k
         res = linprog(cost, A_ub=a_ub, b_ub=-h, bounds=bounds, method="highs")
