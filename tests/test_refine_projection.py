@@ -1,0 +1,47 @@
+"""The depenetration program (assembly_sim.refine.projection): overlaps come out, contacts stay."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from assembly_sim import build_assembly
+from assembly_sim.physics.judge import Judge, assembly_surfaces
+from assembly_sim.refine import RefineConfig
+from assembly_sim.refine.projection import project
+from tests.test_refine import STATIC
+
+
+def _squeezed():
+    """Two side panels on the floor and a top between them; the ground truth touches flush."""
+    meshes = []
+    for x in (-0.3, 0.3):
+        side = trimesh.creation.box((0.04, 0.3, 0.4))
+        side.apply_translation((x, 0, 0.2))
+        meshes.append(side)
+    top = trimesh.creation.box((0.56, 0.3, 0.04))
+    top.apply_translation((0, 0, 0.38))
+    return build_assembly("squeezed", "storage", [(m.vertices, m.faces) for m in [*meshes, top]],
+                          ["side", "side", "top"])
+
+
+def test_an_overlap_the_anchors_hold_is_taken_out_and_the_contacts_stay():
+    asm = _squeezed()
+    surfaces = assembly_surfaces(asm)
+    poses = asm.poses.copy()
+    poses[0, 0] += 0.012  # the left panel pushed 1.2 cm into the top
+    judge = Judge(STATIC)
+    assert judge(asm, poses, judge(asm)).new_interpenetrating_pairs
+    grounded = np.ones(3, dtype=bool)
+    out = project(surfaces, poses, poses, grounded, RefineConfig())
+    v = judge(asm, out, judge(asm))
+    assert v.new_interpenetrating_pairs == [] and v.max_penetration_depth < 0.002
+    assert v.connected and v.rooted
+    moved = np.linalg.norm(out[:, :3] - poses[:, :3], axis=1)
+    assert 0.008 < moved.sum() < 0.03  # about the overlap, not more
+
+
+def test_an_assembly_without_overlap_or_gap_does_not_move():
+    asm = _squeezed()
+    out = project(assembly_surfaces(asm), asm.poses, asm.poses, np.ones(3, dtype=bool), RefineConfig())
+    np.testing.assert_allclose(out, asm.poses, atol=1e-6)
