@@ -469,20 +469,25 @@ def test_process_pool_gives_the_serial_results(ds, tmp_path):
     assert serial["overall"] == pooled["overall"]
 
 
+# Long enough that a busy machine finishes the other assemblies in time (2 and 3 s did not,
+# with five jobs sharing two cores), short against the hang.
+HUNG_TIMEOUT = 8.0
+
+
 def hanging_judge(assembly, poses, config, reference=None):
     """A judge stuck in a call on ``stack2`` (as a native call can hang), fine on the others."""
     poses = assembly.poses if poses is None else poses
     if assembly.id == "stack2":
-        time.sleep(30)
+        time.sleep(60)
     return fake_judge(assembly, poses, config, reference)
 
 
 def test_a_hung_task_times_out_alone_and_the_run_goes_on(ds, tmp_path):
     summary = pipeline.run_evaluation(
         ds, open_source("gt"), tmp_path / "out", FAKE_PHYSICS, judge=hanging_judge, isolate=True,
-        task_timeout=2.0, progress=False, log=lambda m: None,
+        task_timeout=HUNG_TIMEOUT, progress=False, log=lambda m: None,
     )
-    assert summary["failed"] == {"stack2": timeout_message(2.0)}
+    assert summary["failed"] == {"stack2": timeout_message(HUNG_TIMEOUT)}
     assert set(read_records(tmp_path / "out")) == {"box_table", "stack3"}  # done by the replacement worker
     assert summary["input_errors"] == []
 
@@ -521,14 +526,14 @@ def test_ray_local_gives_the_serial_results(ds, tmp_path):
         def hanging_local_judge(assembly, poses, config, reference=None):
             poses = assembly.poses if poses is None else poses
             if assembly.id == "stack2":
-                time.sleep(30)
+                time.sleep(60)
             return local_judge(assembly, poses, config, reference)
 
         summary = pipeline.run_evaluation(
             ds, NoisySource(0.02), tmp_path / "hung", options, judge=hanging_local_judge, ray_address="local",
-            task_timeout=3.0, progress=False, log=lambda m: None,
+            task_timeout=HUNG_TIMEOUT, progress=False, log=lambda m: None,
         )
-        assert summary["failed"] == {"stack2": timeout_message(3.0)}
+        assert summary["failed"] == {"stack2": timeout_message(HUNG_TIMEOUT)}
         assert set(read_records(tmp_path / "hung")) == {"box_table", "stack3"}
     finally:
         ray.shutdown()
