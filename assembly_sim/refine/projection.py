@@ -1,4 +1,4 @@
-"""Depenetration as hard constraints: the least move that takes every part out of the others.
+"""Depenetration as constraints: the least move that takes every part out of the others.
 
 The Gauss-Newton pass (:mod:`~assembly_sim.refine.solver`) weighs penetration against the anchors
 and the contact pulls, so an overlap can be left where they disagree (a top squeezed between two
@@ -33,7 +33,7 @@ from assembly_sim import pose as P
 from assembly_sim.physics.surface import PartSurface
 from assembly_sim.refine.config import RefineConfig
 from assembly_sim.refine.solver import bounded, posed, radius
-from assembly_sim.refine.terms import Posed, _apply_direction, _side, separation
+from assembly_sim.refine.terms import Posed, apply_direction, near_samples, separation
 
 # Samples per side and kind entering the program (the deepest / nearest first): enough to pin a
 # part's face, few enough for a fast program.
@@ -80,13 +80,13 @@ def _pair_rows(rows: _Rows, slot: dict[int, int], m: int, i: int, a: Posed, j: i
     blo, bhi = b.box(cfg.capture)
     if np.any(alo > bhi) or np.any(blo > ahi):
         return
-    sa, sb = _side(a, b, cfg.capture, cos_parallel), _side(b, a, cfg.capture, cos_parallel)
+    sa, sb = near_samples(a, b, cfg.capture, cos_parallel), near_samples(b, a, cfg.capture, cos_parallel)
     if any(x is not None and x.inside.any() for x in (sa, sb)):
         d = separation(a, b, sa, sb)
         if sa is not None:
-            _apply_direction(sa, b, d)
+            apply_direction(sa, b, d)
         if sb is not None:
-            _apply_direction(sb, a, -d)
+            apply_direction(sb, a, -d)
     for side, (x, px, y, py) in ((sa, (i, a, j, b)), (sb, (j, b, i, a))):
         if side is None:
             continue
@@ -106,7 +106,7 @@ def _pair_rows(rows: _Rows, slot: dict[int, int], m: int, i: int, a: Posed, j: i
                 g[:, 6 * slot[x]:6 * slot[x] + 6] = _jac(p, n, px.t)
             if y in slot:
                 g[:, 6 * slot[y]:6 * slot[y] + 6] = -_jac(p, n, py.t)
-            # out: clearance grows to at least `clearance`; held: stays at most `keep`.
+            # out, guard: the clearance ends at least at `clearance`; held, near: at most at `keep`.
             target = cfg.clearance - side.sd[idx] if sign > 0 else cfg.keep - side.sd[idx]
             rows.add(sign * g, sign * target, price)
 
@@ -131,7 +131,6 @@ def project(
     anchors: np.ndarray,
     grounded: np.ndarray,
     cfg: RefineConfig,
-    movable: list[int] | None = None,
 ) -> np.ndarray:
     """The poses ``(N, 7)`` moved the least so that no part overlaps another or the floor.
 
@@ -143,11 +142,10 @@ def project(
         grounded: ``(N,)`` bool, the parts standing on the floor (they stay on it).
         cfg: the settings (``clearance``, ``keep``, ``capture``, ``parallel_deg``,
             ``close_price``, ``projection_iterations``).
-        movable: the parts that may move (default all).
     """
     n = len(surfaces)
     cos_parallel = float(np.cos(np.radians(cfg.parallel_deg)))
-    movable = list(range(n)) if movable is None else sorted(movable)
+    movable = list(range(n))
     slot = {p: k for k, p in enumerate(movable)}
     m = len(movable)
     radii = np.array([radius(surfaces[i]) for i in movable])

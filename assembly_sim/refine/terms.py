@@ -116,7 +116,7 @@ class _Side:
     areas: np.ndarray  # (S,)
 
 
-def _side(a: Posed, b: Posed, grow: float, cos_parallel: float) -> _Side | None:
+def near_samples(a: Posed, b: Posed, grow: float, cos_parallel: float) -> _Side | None:
     """Samples of ``a`` within ``grow`` of ``b``'s surface, measured against it."""
     world = a.world_points
     sb = b.surface
@@ -182,7 +182,7 @@ def separation(a: Posed, b: Posed, sa: _Side | None, sb: _Side | None) -> np.nda
     return best
 
 
-def _apply_direction(side: _Side, other: Posed, direction: np.ndarray) -> None:
+def apply_direction(side: _Side, other: Posed, direction: np.ndarray) -> None:
     """Inside samples: clearance minus the way out along ``direction``, growing along it."""
     if side.inside.any():
         side.sd[side.inside] = -_ways_out(side, other, direction)
@@ -274,17 +274,17 @@ def pair_blocks(
     blo, bhi = b.box(s.capture)
     if np.any(alo > bhi) or np.any(blo > ahi):
         return [], None
-    sa = _side(a, b, s.capture, s.cos_parallel)
-    sb = _side(b, a, s.capture, s.cos_parallel)
+    sa = near_samples(a, b, s.capture, s.cos_parallel)
+    sb = near_samples(b, a, s.capture, s.cos_parallel)
     if sa is None and sb is None:
         return [], None
     if any(x is not None and x.inside.any() for x in (sa, sb)):
         if (i, j) not in directions:
             directions[(i, j)] = separation(a, b, sa, sb)
         if sa is not None:
-            _apply_direction(sa, b, directions[(i, j)])
+            apply_direction(sa, b, directions[(i, j)])
         if sb is not None:
-            _apply_direction(sb, a, -directions[(i, j)])
+            apply_direction(sb, a, -directions[(i, j)])
     state = PairState()
     blocks = []
     for side, (x, px, y, py) in ((sa, (i, a, j, b)), (sb, (j, b, i, a))):
