@@ -19,19 +19,18 @@ groups (the CoACD subprocesses they started die with them); a local Ray instance
 
 from __future__ import annotations
 
-import os
 import time
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 from multiprocessing import get_context
 from multiprocessing.connection import Connection, wait
-from multiprocessing.process import BaseProcess
 from typing import Any
 
 from assembly_sim import interrupt
 from assembly_sim.errors import UserError
 from assembly_sim.evaluation.assess import PhysicsJudge, TaskResult, task
+from assembly_sim.worker_process import Worker, start_worker, stop_worker
 
 # Per assembly, in a worker: well above a cold-cache 20-part assembly (CoACD's own limit is 120 s
 # per distinct concave mesh; the judge itself takes seconds), far below "forever".
@@ -84,38 +83,7 @@ def _worker_main(conn: Connection, settings: TaskSettings, parent: int) -> None:
         conn.send(_call(job, settings))
 
 
-@dataclass
-class _Worker:
-    process: BaseProcess
-    conn: Connection
-    job: tuple | None = None
-    started: float = 0.0
-
-
-def _start_worker(ctx: Any, settings: TaskSettings) -> _Worker:
-    parent_end, child_end = ctx.Pipe()
-    proc = ctx.Process(target=_worker_main, args=(child_end, settings, os.getpid()), daemon=True)
-    with interrupt.sigint_ignored():  # inherited: a Ctrl-C cannot hit it before child_setup runs
-        proc.start()
-    child_end.close()
-    return _Worker(proc, parent_end)
-
-
-def _stop_worker(w: _Worker, graceful: bool = False) -> None:
-    if graceful and w.process.is_alive():
-        try:
-            w.conn.send(None)
-            w.process.join(timeout=5)
-        except OSError:
-            pass
-    if w.process.is_alive() or not graceful:
-        if w.process.pid is not None:
-            interrupt.kill_group(w.process.pid)
-        w.process.join(timeout=5)
-    w.conn.close()
-
-
-def _hand_over(w: _Worker, job: tuple, ctx: Any, settings: TaskSettings) -> _Worker:
+def _hand_over(w: Worker, job: tuple, ctx: Any, settings: TaskSettings) -> Worker:
     """Give ``job`` to idle worker ``w``, or to a fresh one if ``w`` died while idle."""
     for _ in range(2):
         if w.process.is_alive():
@@ -125,8 +93,8 @@ def _hand_over(w: _Worker, job: tuple, ctx: Any, settings: TaskSettings) -> _Wor
                 return w
             except OSError:  # it died between the check and the send
                 pass
-        _stop_worker(w)
-        w = _start_worker(ctx, settings)
+        stop_worker(w)
+        w = start_worker(ctx, _worker_main, settings)
     raise RuntimeError("evaluation worker processes die as soon as they start")
 
 
@@ -136,10 +104,10 @@ def run_pool(jobs: Iterator[tuple], settings: TaskSettings, workers: int) -> Ite
     pending = iter(jobs)
     loaded: deque[tuple] = deque()
     exhausted = False
-    pool: list[_Worker] = []
+    pool: list[Worker] = []
     done = False
     try:
-        pool = [_start_worker(ctx, settings) for _ in range(workers)]
+        pool = [start_worker(ctx, _worker_main, settings) for _ in range(workers)]
         while True:
             while not exhausted and len(loaded) < workers:  # load ahead while the workers run
                 job = next(pending, None)
@@ -172,16 +140,16 @@ def run_pool(jobs: Iterator[tuple], settings: TaskSettings, workers: int) -> Ite
                     yield result
                 elif w.conn in ready or w.process.sentinel in ready:
                     yield w.job[0].id, None, CRASH_MESSAGE
-                    _stop_worker(w)
-                    pool[k] = _start_worker(ctx, settings)
+                    stop_worker(w)
+                    pool[k] = start_worker(ctx, _worker_main, settings)
                 elif settings.timeout is not None and now - w.started >= settings.timeout:
                     yield w.job[0].id, None, timeout_message(settings.timeout)
-                    _stop_worker(w)
-                    pool[k] = _start_worker(ctx, settings)
+                    stop_worker(w)
+                    pool[k] = start_worker(ctx, _worker_main, settings)
         done = True
     finally:
         for w in pool:
-            _stop_worker(w, graceful=done)
+            stop_worker(w, graceful=done)
 
 
 def run_ray(

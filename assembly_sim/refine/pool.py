@@ -10,19 +10,17 @@ each keeps its surfaces and query trees between tasks.
 
 from __future__ import annotations
 
-import os
 import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from multiprocessing import get_context
 from multiprocessing.connection import Connection, wait
-from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import Any
 
 from assembly_sim import interrupt
+from assembly_sim.worker_process import Worker, start_worker, stop_worker
 
 Task = tuple[str, Any]  # (id, payload)
 Result = tuple[str, Any, str | None]  # (id, result or None, error or None)
@@ -50,37 +48,6 @@ def _worker_main(conn: Connection, fn: Callable[[Any], Any], parent: int) -> Non
         conn.send(run_task(fn, task))
 
 
-@dataclass
-class _Worker:
-    process: BaseProcess
-    conn: Connection
-    task: Task | None = None
-    started: float = 0.0
-
-
-def _start(ctx: Any, fn: Callable[[Any], Any]) -> _Worker:
-    parent_end, child_end = ctx.Pipe()
-    proc = ctx.Process(target=_worker_main, args=(child_end, fn, os.getpid()), daemon=True)
-    with interrupt.sigint_ignored():  # inherited: a Ctrl-C cannot hit it before child_setup runs
-        proc.start()
-    child_end.close()
-    return _Worker(proc, parent_end)
-
-
-def _stop(w: _Worker, graceful: bool = False) -> None:
-    if graceful and w.process.is_alive():
-        try:
-            w.conn.send(None)
-            w.process.join(timeout=5)
-        except OSError:
-            pass
-    if w.process.is_alive() or not graceful:
-        if w.process.pid is not None:
-            interrupt.kill_group(w.process.pid)
-        w.process.join(timeout=5)
-    w.conn.close()
-
-
 def run_pool(
     fn: Callable[[Any], Any], tasks: Iterator[Task], workers: int, timeout: float | None
 ) -> Iterator[Result]:
@@ -93,9 +60,9 @@ def run_pool(
     pending = iter(tasks)
     queued: deque[Task] = deque()
     exhausted, done = False, False
-    pool: list[_Worker] = []
+    pool: list[Worker] = []
     try:
-        pool = [_start(ctx, fn) for _ in range(workers)]
+        pool = [start_worker(ctx, _worker_main, fn) for _ in range(workers)]
         while True:
             while not exhausted and len(queued) < workers:
                 task = next(pending, None)
@@ -104,13 +71,13 @@ def run_pool(
                 else:
                     queued.append(task)
             for k, w in enumerate(pool):
-                if w.task is None and queued:
+                if w.job is None and queued:
                     if not w.process.is_alive():
-                        _stop(w)
-                        pool[k] = w = _start(ctx, fn)
-                    w.task, w.started = queued.popleft(), time.monotonic()
-                    w.conn.send(w.task)
-            busy = [w for w in pool if w.task is not None]
+                        stop_worker(w)
+                        pool[k] = w = start_worker(ctx, _worker_main, fn)
+                    w.job, w.started = queued.popleft(), time.monotonic()
+                    w.conn.send(w.job)
+            busy = [w for w in pool if w.job is not None]
             if not busy:
                 break
             wait_for = None
@@ -119,7 +86,7 @@ def run_pool(
             ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy], wait_for))
             now = time.monotonic()
             for k, w in enumerate(pool):
-                if w.task is None:
+                if w.job is None:
                     continue
                 result = None
                 if w.conn in ready:
@@ -128,7 +95,7 @@ def run_pool(
                     except (EOFError, OSError):
                         result = None
                 if result is not None:
-                    w.task = None
+                    w.job = None
                     yield result
                     continue
                 if w.conn in ready or w.process.sentinel in ready:
@@ -138,11 +105,11 @@ def run_pool(
                            "changes the limit)")
                 else:
                     continue
-                key = w.task[0]
-                _stop(w)
-                pool[k] = _start(ctx, fn)
+                key = w.job[0]
+                stop_worker(w)
+                pool[k] = start_worker(ctx, _worker_main, fn)
                 yield key, None, why
         done = True
     finally:
         for w in pool:
-            _stop(w, graceful=done)
+            stop_worker(w, graceful=done)
