@@ -17,8 +17,10 @@ from assembly_sim.datasets import procedural
 from assembly_sim.evaluation.predictions import noisy_poses
 from assembly_sim.metrics import assembly_metrics
 from assembly_sim.physics.config import PhysicsConfig
-from assembly_sim.physics.judge import Judge
+from assembly_sim.physics.judge import Judge, assembly_surfaces
+from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine import RefineConfig, refine_poses
+from assembly_sim.refine.refinement import candidate_rank, keep_refinement, thinned
 from tests.common import box_table
 
 STATIC = PhysicsConfig(modes=("jointed",))
@@ -101,6 +103,38 @@ def test_moves_stay_within_the_bounds():
     deep = _moved(asm.poses, 1, -0.05)  # 5 cm deep: more than a part may move
     r = refine_poses(asm, deep, asm.order, cfg)
     assert r.translation.max() <= 0.01 + 1e-9 and r.rotation_deg.max() <= 2.0 + 1e-6
+
+
+def test_a_floating_assembly_keeps_its_height():
+    """The judge lowers an assembly floating as a whole onto the floor; the refinement does too
+    while it works, and gives it back its height: only the parts' relative poses change."""
+    asm = _block_and_cube()
+    raised = _moved(asm.poses, 1, -0.02)
+    raised[:, 2] += 0.05  # all 5 cm above the floor, the cube 2 cm into the block
+    r = refine_poses(asm, raised, asm.order)
+    assert r.refined and r.after.plausible
+    assert r.poses[0, 2] == pytest.approx(raised[0, 2], abs=2e-3)  # the block stays where it was
+    assert r.poses[1, 2] - r.poses[0, 2] > raised[1, 2] - raised[0, 2] + 0.015  # the cube came out
+
+
+def test_thinned_samples_stand_for_the_whole_surface():
+    surface = assembly_surfaces(box_table())[0]
+    thin = thinned(surface, 2 * 0.008)
+    assert len(thin.points) < 0.4 * len(surface.points) and thin.key == surface.key
+    assert thin.areas.sum() == pytest.approx(surface.area)
+    n_vertices = int(np.count_nonzero(surface.areas == 0))
+    np.testing.assert_array_equal(thin.points[:n_vertices], surface.points[:n_vertices])  # corners kept
+    assert np.allclose(np.linalg.norm(thin.normals, axis=1), 1.0)
+    assert thinned(surface, 0.001) is surface  # denser than the judge's: as it is
+
+
+def test_candidates_rank_plausible_and_clear_first_then_the_fewer_overlaps():
+    clear = Verdict(plausible=True)
+    joint = Verdict(plausible=True, interpenetrating_pairs=[[0, 1]])
+    two = Verdict(plausible=True, interpenetrating_pairs=[[0, 1], [1, 2]])
+    bad = Verdict(plausible=False)
+    assert candidate_rank(clear) > candidate_rank(joint) > candidate_rank(two) > candidate_rank(bad)
+    assert keep_refinement(two, joint) and not keep_refinement(joint, two) and not keep_refinement(clear, bad)
 
 
 def _noisy_procedural() -> list[tuple]:

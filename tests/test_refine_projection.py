@@ -45,3 +45,33 @@ def test_an_assembly_without_overlap_or_gap_does_not_move():
     asm = _squeezed()
     out = project(assembly_surfaces(asm), asm.poses, asm.poses, np.ones(3, dtype=bool), RefineConfig())
     np.testing.assert_allclose(out, asm.poses, atol=1e-6)
+
+
+def _shelf_between_panels():
+    """Two side panels on the floor and a shelf between them, touching both inner faces."""
+    meshes = []
+    for x in (-0.29, 0.29):
+        side = trimesh.creation.box((0.02, 0.3, 0.4))
+        side.apply_translation((x, 0, 0.2))
+        meshes.append(side)
+    shelf = trimesh.creation.box((0.56, 0.3, 0.02))
+    shelf.apply_translation((0, 0, 0.2))
+    return build_assembly("shelf", "storage", [(m.vertices, m.faces) for m in [*meshes, shelf]],
+                          ["side", "side", "shelf"])
+
+
+def test_a_part_poking_through_another_goes_back_the_way_it_came():
+    asm = _shelf_between_panels()
+    surfaces = assembly_surfaces(asm)
+    poses = asm.poses.copy()
+    poses[2, 0] += 0.035  # the shelf's end through the right panel and 1.5 cm out of it
+    judge = Judge(STATIC)
+    assert judge(asm, poses, judge(asm)).new_interpenetrating_pairs == [[1, 2]]
+    out = project(surfaces, poses, poses, np.array([True, True, False]), RefineConfig())
+    v = judge(asm, out, judge(asm))
+    assert v.new_interpenetrating_pairs == [] and v.max_penetration_depth < 0.002
+    assert v.connected and v.rooted
+    # back through the panel, not on through it: the shelf's end ends inside the cabinet
+    shelf_end = out[2, 0] + 0.28
+    right_inner = out[1, 0] - 0.01
+    assert shelf_end <= right_inner + 0.002

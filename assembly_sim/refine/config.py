@@ -60,6 +60,9 @@ class RefineConfig:
         close_price: what the program pays per unit of gap it leaves between faces facing each
             other within ``capture``, per sample, against 1 per unit of a part's move (taking a
             part out of another costs 1000, letting a face contact open 20).
+        sample_spacing: the refinement measures each part at about one surface sample per
+            this squared of area (the judge's own samples, thinned; the judge's spacing is
+            0.008): fewer samples, faster refinement. The verdicts use every sample.
         physics: the judge's settings for the verdicts (static check only: no hulls, no
             simulation; judged alone, its joint allowance applies).
     """
@@ -86,10 +89,12 @@ class RefineConfig:
     projection_iterations: int = 6
     keep: float = 0.004
     close_price: float = 0.1
+    sample_spacing: float = 0.016
     physics: PhysicsConfig = field(default_factory=_static_judge)
 
     def __post_init__(self) -> None:
-        positive = ("max_translation", "max_rotation_deg", "clearance", "hold", "capture", "step")
+        positive = ("max_translation", "max_rotation_deg", "sample_spacing", "clearance", "hold",
+                    "capture", "step")
         for name in positive:
             value = getattr(self, name)
             if not value > 0:

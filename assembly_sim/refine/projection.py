@@ -6,7 +6,7 @@ side panels, pushed a little off each). This pass treats clearance as a constrai
 each iteration linearises, per sample of one part near another, how a move ``(dt, dw)`` of the
 two parts changes its clearance (the point-to-plane rows of :mod:`~assembly_sim.refine.terms`)
 and solves a linear program (HiGHS) for the smallest move, in the L1 norm with rotations
-measured at each part's radius, such that
+measured at each part's farthest point, such that
 
 - every sample inside another part, or facing it closer than ``clearance``, comes out to it,
   and every sample near it stays outside (the program is linear: nothing else would stop a
@@ -32,7 +32,7 @@ from scipy.optimize import linprog
 from assembly_sim import pose as P
 from assembly_sim.physics.surface import PartSurface
 from assembly_sim.refine.config import RefineConfig
-from assembly_sim.refine.solver import bounded, posed, radius
+from assembly_sim.refine.solver import bounded, posed, reach
 from assembly_sim.refine.terms import Posed, apply_direction, near_samples, separation
 
 # Samples per side and kind entering the program (the deepest / nearest first): enough to pin a
@@ -148,8 +148,11 @@ def project(
     movable = list(range(n))
     slot = {p: k for k, p in enumerate(movable)}
     m = len(movable)
-    radii = np.array([radius(surfaces[i]) for i in movable])
-    scale = np.concatenate([np.r_[np.ones(3), np.full(3, r)] for r in radii])  # dw at the radius
+    # A rotation costs what it moves the part's farthest point: never cheaper than the
+    # translation doing the same for any sample (at the RMS radius, turning a long part about
+    # one end would undercut sliding it).
+    radii = np.array([reach(surfaces[i]) for i in movable])
+    scale = np.concatenate([np.r_[np.ones(3), np.full(3, r)] for r in radii])
     current = np.array(poses, dtype=np.float64)
     for _ in range(cfg.projection_iterations):
         parts = [posed(surfaces[i], current[i]) for i in range(n)]

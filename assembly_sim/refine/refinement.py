@@ -9,23 +9,28 @@ real furniture.
 
 How:
 
-1. the parts are taken in the manual's order (the predicted ``order``; without one, bottom to
-   top); each is settled onto the parts placed before it and onto the floor z = 0
-   (:func:`~assembly_sim.refine.solver.refine_part`: penetration, contact and floor terms with an
-   anchor to the prediction);
-2. further passes refine each part again against every other part, so an overlap with a part
-   placed later is pushed apart too;
-3. the judge (static check: interpenetration, contacts, jointed stability; judged alone, its
-   joint allowance applies) rates the prediction and the refined poses (:func:`verdict_rank`);
-   the refinement is kept only when it rates better, so it never returns poses the judge rates
-   worse than the prediction, nor moves parts for nothing. A prediction already plausible and
-   clear of interpenetration is left as it is.
+1. the parts are measured at the judge's surface samples, thinned
+   (``RefineConfig.sample_spacing``, :func:`thinned`): the verdicts use every sample;
+2. a Gauss-Newton pass refines every part against every other part and the floor z = 0
+   (:func:`~assembly_sim.refine.solver.solve`: penetration, contact and floor terms with an
+   anchor to the prediction; optionally first each part in the manual's order onto the parts
+   placed before it, ``settle``);
+3. the depenetration program (:func:`~assembly_sim.refine.projection.project`) takes out the
+   overlaps that pass left, as constraints;
+4. the judge (static check: interpenetration, contacts, jointed stability; judged alone, its
+   joint allowance applies) rates the prediction and both candidates, the Gauss-Newton poses
+   and the projected ones (the program can open a contact the first pass held). The best
+   candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least) is
+   kept only when it is plausible and rates better than the prediction, so the refinement
+   never returns poses the judge rates worse, nor moves parts for nothing. A prediction
+   already plausible and clear of interpenetration is left as it is.
 
 The result is deterministic: the same inputs give the same poses, bit for bit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -38,7 +43,7 @@ from assembly_sim.physics.surface import PartSurface
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine.config import RefineConfig
 from assembly_sim.refine.projection import project
-from assembly_sim.refine.solver import solve
+from assembly_sim.refine.solver import radius, solve
 
 if TYPE_CHECKING:
     from assembly_sim.assembly import Assembly
@@ -95,11 +100,45 @@ def verdict_rank(v: Verdict) -> tuple[bool, bool, bool]:
     return (bool(v.plausible) and clear, bool(v.plausible), clear)
 
 
+def candidate_rank(v: Verdict) -> tuple:
+    """Which of several refinements is better: :func:`verdict_rank`, then the fewer overlapping
+    pairs (the joint allowance of a judge without ground truth forgives overlaps that an
+    evaluation against the ground truth may not)."""
+    return (*verdict_rank(v), -len(v.interpenetrating_pairs))
+
+
+def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray) -> float:
+    """How far ``poses`` moved the parts' surfaces from ``anchors``: the area-weighted sum of
+    each part's squared translation plus its rotation at its RMS radius squared (what SCD
+    pays for a move)."""
+    dt2 = np.sum((poses[:, :3] - anchors[:, :3]) ** 2, axis=1)
+    turn = P.rotation_angle(poses[:, 3:], anchors[:, 3:])
+    r = np.array([radius(s) for s in surfaces])
+    return float(np.sum(np.array([s.area for s in surfaces]) * (dt2 + (r * turn) ** 2)))
+
+
 def keep_refinement(before: Verdict, after: Verdict) -> bool:
     """Whether refined poses judged ``after`` replace a prediction judged ``before``: when they
-    are plausible and rank better (:func:`verdict_rank`). A refinement that cannot make the
+    are plausible and rank better (:func:`candidate_rank`). A refinement that cannot make the
     assembly plausible only moves parts away from the prediction, at a risk to its geometry."""
-    return bool(after.plausible) and verdict_rank(after) > verdict_rank(before)
+    return bool(after.plausible) and candidate_rank(after) > candidate_rank(before)
+
+
+def thinned(surface: PartSurface, spacing: float) -> PartSurface:
+    """``surface`` with its samples thinned to about one per ``spacing`` squared of area (every
+    vertex kept while they are fewer), each remaining sample standing for the area of those
+    dropped beside it. The mesh and its key stay: the queries on it are the same."""
+    n_vertices = int(np.count_nonzero(surface.areas == 0))
+    count = max(int(surface.area / spacing**2), 1)
+    if len(surface.points) <= count + n_vertices:
+        return surface
+    vertex_stride = max(1, -(-n_vertices // count))
+    area_idx = np.arange(n_vertices, len(surface.points))
+    stride = -(-len(area_idx) // count)
+    keep = np.r_[np.arange(0, n_vertices, vertex_stride), area_idx[::stride]]
+    areas = surface.areas[keep] * (surface.area / max(float(surface.areas[keep].sum()), 1e-30))
+    return dataclasses.replace(surface, points=surface.points[keep], normals=surface.normals[keep],
+                               areas=areas)
 
 
 def default_order(surfaces: list[PartSurface], poses: np.ndarray) -> list[int]:
@@ -137,26 +176,35 @@ def refine_surfaces(
         return Refinement(raw, before, before, np.zeros(n), np.zeros(n), False, 0,
                           time.perf_counter() - start)
     current = raw.copy()
-    # The floor is z = 0 (the datasets' convention); an assembly floating as a whole is first
-    # lowered onto it, as the judge would.
+    # The floor is z = 0 (the datasets' convention); an assembly floating as a whole is lowered
+    # onto it while it is refined, as the judge would, and raised back after: the judge's
+    # verdict does not depend on the height, the geometric metrics do.
     lowest = min(_lowest(surfaces[i], current[i]) for i in range(n))
-    if lowest > cfg.capture:
-        current[:, 2] -= lowest
+    lowered = lowest if lowest > cfg.capture else 0.0
+    current[:, 2] -= lowered
     anchors = current.copy()
+    work = [thinned(s, cfg.sample_spacing) for s in surfaces]
     grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
     iterations = 0
     if cfg.settle:
         for k, i in enumerate(order):
-            res = solve(surfaces, current, anchors, cfg, grounded, list(order[:k + 1]), [i], cfg.iterations)
+            res = solve(work, current, anchors, cfg, grounded, list(order[:k + 1]), [i], cfg.iterations)
             current, iterations = res.poses, iterations + res.iterations
     if cfg.joint_iterations:
-        res = solve(surfaces, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
+        res = solve(work, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
                     cfg.joint_iterations)
         current, iterations = res.poses, iterations + res.iterations
+    # Candidates, judged: the Gauss-Newton poses, and those the depenetration program makes of
+    # them (it takes out what the Gauss-Newton pass left, but can open a contact it held).
+    candidates = [(current, judge.judge_parts(surfaces, current))]
     if cfg.projection_iterations:
         grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
-        current = project(surfaces, current, anchors, grounded, cfg)
-    candidate = after = judge.judge_parts(surfaces, current)
+        projected = project(work, current, anchors, grounded, cfg)
+        candidates.append((projected, judge.judge_parts(surfaces, projected)))
+    current, after = max(candidates, key=lambda c: (candidate_rank(c[1]), -_spread(surfaces, c[0], anchors)))
+    current = current.copy()
+    current[:, 2] += lowered
+    candidate = after
     refined = keep_refinement(before, after)
     if not refined:
         current, after = raw, before

@@ -59,6 +59,11 @@ def posed(surface: PartSurface, pose: np.ndarray) -> Posed:
     return Posed(surface, P.quat_to_matrix(pose[3:]), np.asarray(pose[:3], dtype=np.float64))
 
 
+def reach(surface: PartSurface) -> float:
+    """Distance of a part's farthest surface point from its centre (how far a turn moves it)."""
+    return max(float(np.linalg.norm(surface.points, axis=1).max(initial=0.0)), 1e-6)
+
+
 def bounded(rot: np.ndarray, t: np.ndarray, rot0: np.ndarray, t0: np.ndarray, cfg: RefineConfig):
     """The pose held within the bounds around the prediction ``(rot0, t0)``."""
     dt = t - t0
