@@ -81,19 +81,23 @@ def _pair_rows(rows: _Rows, slot: dict[int, int], m: int, i: int, a: Posed, j: i
     if np.any(alo > bhi) or np.any(blo > ahi):
         return
     sa, sb = near_samples(a, b, cfg.capture, cos_parallel), near_samples(b, a, cfg.capture, cos_parallel)
+    d = np.zeros(3)
     if any(x is not None and x.inside.any() for x in (sa, sb)):
         d = separation(a, b, sa, sb)
         if sa is not None:
             apply_direction(sa, b, d)
         if sb is not None:
             apply_direction(sb, a, -d)
-    for side, (x, px, y, py) in ((sa, (i, a, j, b)), (sb, (j, b, i, a))):
+    for side, way, (x, px, y, py) in ((sa, d, (i, a, j, b)), (sb, -d, (j, b, i, a))):
         if side is None:
             continue
         inward = side.inside | (side.facing & (side.sd < cfg.clearance))
-        out = _pick(inward, side.sd)
-        guard = _pick(~inward, side.sd)
-        outside = side.facing & ~side.inside
+        # A part that went through the other (a shelf poking out of a side panel) leaves it the
+        # way it came: its samples beyond the far face must pass back through, not stay outside.
+        far = ~side.inside & (side.n @ way < 0.0)
+        out = _pick(inward & ~far, side.sd)
+        guard = _pick(~inward & ~far, side.sd)
+        outside = side.facing & ~side.inside & ~far
         held = _pick(outside & (side.sd >= cfg.clearance) & (side.sd <= cfg.keep), -side.sd)
         near = _pick(outside & (side.sd > cfg.keep) & (side.areas > 0), side.sd)
         for idx, sign, price in ((out, 1.0, OUT_PRICE), (guard, 1.0, OUT_PRICE), (held, -1.0, KEEP_PRICE),
