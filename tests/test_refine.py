@@ -90,6 +90,41 @@ def test_a_floating_part_is_lowered_onto_its_supports():
     assert np.abs(r.poses[legs, :3] - floating[legs, :3]).max() < 3e-3
 
 
+def _frame():
+    """A frame (two side panels and a rail, one part) standing on the floor, and a seat on it."""
+    boxes = []
+    for x in (-0.2, 0.2):
+        leg = trimesh.creation.box((0.04, 0.3, 0.4))
+        leg.apply_translation((x, 0, 0.2))
+        boxes.append(leg)
+    rail = trimesh.creation.box((0.36, 0.3, 0.04))
+    rail.apply_translation((0, 0, 0.38))
+    frame = trimesh.util.concatenate(boxes + [rail])
+    seat = trimesh.creation.box((0.44, 0.3, 0.03))
+    seat.apply_translation((0, 0, 0.415))
+    return build_assembly("frame", "chair", [(m.vertices, m.faces) for m in (frame, seat)], ["frame", "seat"])
+
+
+def test_a_tilted_part_puts_its_lifted_foot_down():
+    asm = _frame()
+    assert _judged(asm, asm.poses).plausible
+    tilted = asm.poses.copy()
+    feet = P.apply_pose(asm.poses[0], asm.parts[0].vertices)
+    pivot = feet[np.argmin(feet[:, 0])]  # the left foot's outer edge
+    turn = P.axis_angle_to_quat(np.radians([0.0, -4.0, 0.0]))  # about it: the right foot lifts
+    for i in range(2):
+        tilted[i, :3] = P.quat_to_matrix(turn) @ (tilted[i, :3] - pivot) + pivot
+        tilted[i, 3:] = P.quat_multiply(turn, tilted[i, 3:])
+    before = _judged(asm, tilted)
+    assert not before.plausible and before.jointed_stable is False
+    r = refine_poses(asm, tilted, asm.order)
+    assert r.refined and _judged(asm, r.poses).plausible
+    lifted = P.apply_pose(tilted[0], asm.parts[0].vertices)[:, 2].max() - P.apply_pose(
+        asm.poses[0], asm.parts[0].vertices)[:, 2].max()
+    assert 0.02 < lifted < 0.05  # the right foot: beyond the contact capture, within the floor's
+    assert not refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.02)).refined
+
+
 def test_a_plausible_assembly_is_left_as_it_is():
     asm = box_table()
     r = refine_poses(asm, asm.poses, asm.order)

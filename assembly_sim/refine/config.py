@@ -31,6 +31,8 @@ class RefineConfig:
             as they are, so a plausible assembly stays as it is.
         capture: a near-contact: a face within this distance of a parallel face of another part
             (or of the floor) is closed onto it; farther ones are left alone.
+        floor_capture: a part standing on the floor has its downward faces within this height
+            of it pulled down onto it (a tilted side frame puts its lifted leg down).
         parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
@@ -72,6 +74,7 @@ class RefineConfig:
     clearance: float = 1e-4
     hold: float = 0.0025
     capture: float = 0.02
+    floor_capture: float = 0.05
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
@@ -94,7 +97,7 @@ class RefineConfig:
 
     def __post_init__(self) -> None:
         positive = ("max_translation", "max_rotation_deg", "sample_spacing", "clearance", "hold",
-                    "capture", "step")
+                    "capture", "floor_capture", "step")
         for name in positive:
             value = getattr(self, name)
             if not value > 0:

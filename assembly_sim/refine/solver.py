@@ -45,7 +45,7 @@ def settings(cfg: RefineConfig) -> TermSettings:
     """The term settings of ``cfg``."""
     return TermSettings(cfg.clearance, cfg.hold, cfg.capture, float(np.cos(np.radians(cfg.parallel_deg))),
                         cfg.penetration_weight, cfg.contact_weight, cfg.floor_weight, cfg.contact_share,
-                        cfg.physics.contact_distance)
+                        cfg.physics.contact_distance, cfg.floor_capture)
 
 
 def radius(surface: PartSurface) -> float:

@@ -91,6 +91,7 @@ class TermSettings:
     floor_weight: float
     contact_share: float
     contact_distance: float
+    floor_capture: float
 
 
 def _tukey(r: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
@@ -307,12 +308,12 @@ def floor_block(i: int, part: Posed, s: TermSettings, grounded: bool) -> Block:
     down = part.world_normals[:, 2] <= -s.cos_parallel
     # No dead zone at the floor: a part that stands on it stays on it (what moves to close a
     # gap above it is the part above).
-    pull = grounded & down & (z > s.clearance) & (z < s.capture) & (part.surface.areas > 0)
+    pull = grounded & down & (z > s.clearance) & (z < s.floor_capture) & (part.surface.areas > 0)
     keep = below | pull
     up = np.tile([0.0, 0.0, 1.0], (int(keep.sum()), 1))
     rows = np.concatenate([up, np.cross(world[keep] - part.t, up)], axis=1)
     r = np.where(below, z, z - s.clearance)
-    rho, fade = _tukey(r, s.capture - s.clearance)
+    rho, fade = _tukey(r, s.floor_capture - s.clearance)
     pen_w = s.penetration_weight * np.maximum(part.surface.areas, unit_area(part.surface))
     pull_w = _boost(s, part.surface.area, float(part.surface.areas[pull].sum())) * s.floor_weight
     w = np.where(below, pen_w, pull_w * part.surface.areas * fade)
