@@ -117,11 +117,11 @@ def test_a_tilted_part_puts_its_lifted_foot_down():
         tilted[i, 3:] = P.quat_multiply(turn, tilted[i, 3:])
     before = _judged(asm, tilted)
     assert not before.plausible and before.jointed_stable is False
-    r = refine_poses(asm, tilted, asm.order)
+    r = refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.05))
     assert r.refined and _judged(asm, r.poses).plausible
     lifted = P.apply_pose(tilted[0], asm.parts[0].vertices)[:, 2].max() - P.apply_pose(
         asm.poses[0], asm.parts[0].vertices)[:, 2].max()
-    assert 0.02 < lifted < 0.05  # the right foot: beyond the contact capture, within the floor's
+    assert 0.02 < lifted < 0.05  # the right foot: within this floor capture, beyond the default
     assert not refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.02)).refined
 
 

@@ -32,7 +32,8 @@ class RefineConfig:
         capture: a near-contact: a face within this distance of a parallel face of another part
             (or of the floor) is closed onto it; farther ones are left alone.
         floor_capture: a part standing on the floor has its downward faces within this height
-            of it pulled down onto it (a tilted side frame puts its lifted leg down).
+            of it pulled down onto it (at 0.05 a side frame tilted 4 degrees puts its lifted leg
+            down: held-out chairs 0.51 -> 0.55 plausible, but real benches and SCD worse).
         parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
@@ -74,7 +75,7 @@ class RefineConfig:
     clearance: float = 1e-4
     hold: float = 0.0025
     capture: float = 0.02
-    floor_capture: float = 0.05
+    floor_capture: float = 0.02
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
