@@ -204,7 +204,7 @@ def test_float32_poses_of_a_flush_table_do_not_abort(tmp_path):
     pairs, depth, fraction, n_edges, connected = run.stdout.strip().splitlines()[-1].rsplit(" ", 4)
     assert pairs.rstrip() == "[]"
     assert float(depth) < 1e-6  # flush parts, moved by float32 rounding only
-    assert float(fraction) == 0.0
+    assert float(fraction) < 1e-6  # a rounding sliver at most (9e-8 with the packages of 2026-12-18)
     assert int(n_edges) > 0 and connected == "True"
 
 
