@@ -50,3 +50,21 @@ def box_stack(n: int = 2, size: float = 0.2) -> Assembly:
         m.apply_translation((0, 0, size * (k + 0.5)))
         meshes.append((m.vertices, m.faces))
     return build_assembly(f"stack{n}", "storage", meshes, ["box"] * n, share_geometry=[0] * n)
+
+
+Box = tuple[tuple[float, float, float], tuple[float, float, float]]  # (extents, centre)
+
+
+def boxes_assembly(name: str, category: str, parts: list[list[Box]], labels: list[str]) -> Assembly:
+    """An assembly whose parts are axis-aligned boxes: each part a list of ``(extents, centre)``
+    boxes, concatenated into one mesh (a frame of two legs and a rail is one part)."""
+    meshes = []
+    for boxes in parts:
+        pieces = []
+        for extents, centre in boxes:
+            b = trimesh.creation.box(extents)
+            b.apply_translation(centre)
+            pieces.append(b)
+        m = trimesh.util.concatenate(pieces)
+        meshes.append((m.vertices, m.faces))
+    return build_assembly(name, category, meshes, labels)

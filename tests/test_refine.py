@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 
-from assembly_sim import build_assembly
 from assembly_sim import pose as P
 from assembly_sim.datasets import procedural
 from assembly_sim.evaluation.predictions import noisy_poses
@@ -21,19 +19,15 @@ from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine import RefineConfig, refine_poses
 from assembly_sim.refine.refinement import candidate_rank, keep_refinement, thinned
-from tests.common import box_table
+from tests.common import box_table, boxes_assembly
 
 STATIC = PhysicsConfig(modes=("jointed",))
 
 
 def _block_and_cube():
     """A block standing on the floor with a cube resting on it (the ground truth)."""
-    block = trimesh.creation.box((0.5, 0.5, 0.4))
-    block.apply_translation((0, 0, 0.2))
-    cube = trimesh.creation.box((0.2, 0.2, 0.2))
-    cube.apply_translation((0, 0, 0.5))
-    return build_assembly("block_cube", "storage", [(m.vertices, m.faces) for m in (block, cube)],
-                          ["block", "cube"])
+    block, cube = ((0.5, 0.5, 0.4), (0, 0, 0.2)), ((0.2, 0.2, 0.2), (0, 0, 0.5))
+    return boxes_assembly("block_cube", "storage", [[block], [cube]], ["block", "cube"])
 
 
 def _moved(poses: np.ndarray, part: int, dz: float) -> np.ndarray:
@@ -92,17 +86,8 @@ def test_a_floating_part_is_lowered_onto_its_supports():
 
 def _frame():
     """A frame (two side panels and a rail, one part) standing on the floor, and a seat on it."""
-    boxes = []
-    for x in (-0.2, 0.2):
-        leg = trimesh.creation.box((0.04, 0.3, 0.4))
-        leg.apply_translation((x, 0, 0.2))
-        boxes.append(leg)
-    rail = trimesh.creation.box((0.36, 0.3, 0.04))
-    rail.apply_translation((0, 0, 0.38))
-    frame = trimesh.util.concatenate(boxes + [rail])
-    seat = trimesh.creation.box((0.44, 0.3, 0.03))
-    seat.apply_translation((0, 0, 0.415))
-    return build_assembly("frame", "chair", [(m.vertices, m.faces) for m in (frame, seat)], ["frame", "seat"])
+    frame = [((0.04, 0.3, 0.4), (x, 0, 0.2)) for x in (-0.2, 0.2)] + [((0.36, 0.3, 0.04), (0, 0, 0.38))]
+    return boxes_assembly("frame", "chair", [frame, [((0.44, 0.3, 0.03), (0, 0, 0.415))]], ["frame", "seat"])
 
 
 def test_a_tilted_part_puts_its_lifted_foot_down():

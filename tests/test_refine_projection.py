@@ -3,25 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
-from assembly_sim import build_assembly
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.refine import RefineConfig
 from assembly_sim.refine.projection import project
+from tests.common import boxes_assembly
 from tests.test_refine import STATIC
 
 
 def _squeezed():
     """Two side panels on the floor and a top between them; the ground truth touches flush."""
-    meshes = []
-    for x in (-0.3, 0.3):
-        side = trimesh.creation.box((0.04, 0.3, 0.4))
-        side.apply_translation((x, 0, 0.2))
-        meshes.append(side)
-    top = trimesh.creation.box((0.56, 0.3, 0.04))
-    top.apply_translation((0, 0, 0.38))
-    return build_assembly("squeezed", "storage", [(m.vertices, m.faces) for m in [*meshes, top]],
+    sides = [[((0.04, 0.3, 0.4), (x, 0, 0.2))] for x in (-0.3, 0.3)]
+    return boxes_assembly("squeezed", "storage", [*sides, [((0.56, 0.3, 0.04), (0, 0, 0.38))]],
                           ["side", "side", "top"])
 
 
@@ -49,14 +42,8 @@ def test_an_assembly_without_overlap_or_gap_does_not_move():
 
 def _shelf_between_panels():
     """Two side panels on the floor and a shelf between them, touching both inner faces."""
-    meshes = []
-    for x in (-0.29, 0.29):
-        side = trimesh.creation.box((0.02, 0.3, 0.4))
-        side.apply_translation((x, 0, 0.2))
-        meshes.append(side)
-    shelf = trimesh.creation.box((0.56, 0.3, 0.02))
-    shelf.apply_translation((0, 0, 0.2))
-    return build_assembly("shelf", "storage", [(m.vertices, m.faces) for m in [*meshes, shelf]],
+    sides = [[((0.02, 0.3, 0.4), (x, 0, 0.2))] for x in (-0.29, 0.29)]
+    return boxes_assembly("shelf", "storage", [*sides, [((0.56, 0.3, 0.02), (0, 0, 0.2))]],
                           ["side", "side", "shelf"])
 
 
