@@ -189,7 +189,9 @@ def _fill(root: str) -> int:
 def test_processes_fill_one_cache_at_once(tmp_path):
     import multiprocessing as mp
 
-    with mp.get_context("fork").Pool(2) as pool:
+    # spawn, as the package's own pools: a fork after earlier tests started torch's and
+    # OpenMP's threads can leave the child waiting on a lock forever (it hung a CI run once).
+    with mp.get_context("spawn").Pool(2) as pool:
         counts = pool.map(_fill, [str(tmp_path)] * 2)
     assert counts[0] == counts[1] >= 7
     cache = HullCache(tmp_path)
