@@ -90,24 +90,41 @@ def _frame():
     return boxes_assembly("frame", "chair", [frame, [((0.44, 0.3, 0.03), (0, 0, 0.415))]], ["frame", "seat"])
 
 
-def test_a_tilted_part_puts_its_lifted_foot_down():
-    asm = _frame()
-    assert _judged(asm, asm.poses).plausible
+def _tilted(asm):
+    """The frame and its seat turned 4 degrees about the left foot's outer edge: the right foot lifts."""
     tilted = asm.poses.copy()
     feet = P.apply_pose(asm.poses[0], asm.parts[0].vertices)
-    pivot = feet[np.argmin(feet[:, 0])]  # the left foot's outer edge
-    turn = P.axis_angle_to_quat(np.radians([0.0, -4.0, 0.0]))  # about it: the right foot lifts
+    pivot = feet[np.argmin(feet[:, 0])]
+    turn = P.axis_angle_to_quat(np.radians([0.0, -4.0, 0.0]))
     for i in range(2):
         tilted[i, :3] = P.quat_to_matrix(turn) @ (tilted[i, :3] - pivot) + pivot
         tilted[i, 3:] = P.quat_multiply(turn, tilted[i, 3:])
+    return tilted
+
+
+def test_a_tilted_part_puts_its_lifted_foot_down():
+    asm = _frame()
+    assert _judged(asm, asm.poses).plausible
+    tilted = _tilted(asm)
     before = _judged(asm, tilted)
     assert not before.plausible and before.jointed_stable is False
-    r = refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.05))
+    # Not squared (that would undo the tilt, see the next test): the floor capture alone.
+    r = refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.05, square_deg=0))
     assert r.refined and _judged(asm, r.poses).plausible
     lifted = P.apply_pose(tilted[0], asm.parts[0].vertices)[:, 2].max() - P.apply_pose(
         asm.poses[0], asm.parts[0].vertices)[:, 2].max()
     assert 0.02 < lifted < 0.05  # the right foot: within this floor capture, beyond the default
-    assert not refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.02)).refined
+    assert not refine_poses(asm, tilted, asm.order, RefineConfig(floor_capture=0.02, square_deg=0)).refined
+
+
+def test_a_frame_tilted_a_few_degrees_is_squared():
+    asm = _frame()
+    tilted = _tilted(asm)
+    r = refine_poses(asm, tilted, asm.order)
+    assert r.refined and _judged(asm, r.poses).plausible
+    # Square again: the ground truth's rotations, the tilt undone.
+    assert np.degrees(P.rotation_angle(r.poses[:, 3:], asm.poses[:, 3:])).max() < 0.5
+    assert not refine_poses(asm, tilted, asm.order, RefineConfig(square_deg=3)).refined
 
 
 def test_a_plausible_assembly_is_left_as_it_is():

@@ -34,6 +34,10 @@ class RefineConfig:
         floor_capture: a part standing on the floor has its downward faces within this height
             of it pulled down onto it (at 0.05 a side frame tilted 4 degrees puts its lifted leg
             down: held-out chairs 0.51 -> 0.55 plausible, but real benches and SCD worse).
+        square_deg: when the refinement leaves the assembly implausible or overlapping, it
+            is refined again from the predicted rotations squared: each within this angle of
+            one square to the assembly's axes (a signed permutation of them) replaced by it
+            (:mod:`~assembly_sim.refine.alignment`; 0: not tried).
         parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
@@ -76,6 +80,7 @@ class RefineConfig:
     hold: float = 0.0025
     capture: float = 0.02
     floor_capture: float = 0.02
+    square_deg: float = 15.0
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
@@ -105,6 +110,8 @@ class RefineConfig:
                 raise ValueError(f"{name} must be positive, got {value}")
         if not self.clearance < self.keep < min(self.physics.contact_distance, self.capture):
             raise ValueError("expected clearance < keep < the contact distance and the capture distance")
+        if not 0 <= self.square_deg < 45:
+            raise ValueError(f"square_deg must be in [0, 45), got {self.square_deg}")
         if self.projection_iterations < 0 or self.close_price < 0:
             raise ValueError("projection_iterations and close_price must not be negative")
         if not self.clearance < self.hold < min(self.physics.contact_distance, self.capture):

@@ -33,7 +33,7 @@ from assembly_sim import pose as P
 from assembly_sim.physics.surface import PartSurface
 from assembly_sim.refine.config import RefineConfig
 from assembly_sim.refine.solver import bounded, posed, reach
-from assembly_sim.refine.terms import Posed, apply_direction, near_samples, separation
+from assembly_sim.refine.terms import Posed, apply_direction, near_samples, plane_rows, separation
 
 # Samples per side and kind entering the program (the deepest / nearest first): enough to pin a
 # part's face, few enough for a fast program.
@@ -69,11 +69,6 @@ def _pick(mask: np.ndarray, key: np.ndarray) -> np.ndarray:
     return idx[np.argsort(key[idx], kind="stable")[:MAX_ROWS]]
 
 
-def _jac(points: np.ndarray, n: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """``(S, 6)`` rows: a move ``(dt, dw)`` about ``centre`` changes the clearance by row . move."""
-    return np.concatenate([n, np.cross(points - centre, n)], axis=1)
-
-
 def _pair_rows(rows: _Rows, slot: dict[int, int], m: int, i: int, a: Posed, j: int, b: Posed,
                cfg: RefineConfig, cos_parallel: float) -> None:
     alo, ahi = a.box(cfg.capture)
@@ -107,9 +102,9 @@ def _pair_rows(rows: _Rows, slot: dict[int, int], m: int, i: int, a: Posed, j: i
             g = np.zeros((len(idx), 6 * m))
             p, n = side.world[idx], side.n[idx]
             if x in slot:
-                g[:, 6 * slot[x]:6 * slot[x] + 6] = _jac(p, n, px.t)
+                g[:, 6 * slot[x]:6 * slot[x] + 6] = plane_rows(p, px.t, n)
             if y in slot:
-                g[:, 6 * slot[y]:6 * slot[y] + 6] = -_jac(p, n, py.t)
+                g[:, 6 * slot[y]:6 * slot[y] + 6] = -plane_rows(p, py.t, n)
             # out, guard: the clearance ends at least at `clearance`; held, near: at most at `keep`.
             target = cfg.clearance - side.sd[idx] if sign > 0 else cfg.keep - side.sd[idx]
             rows.add(sign * g, sign * target, price)
@@ -124,7 +119,7 @@ def _floor_rows(rows: _Rows, slot: dict[int, int], m: int, i: int, part: Posed, 
             continue
         g = np.zeros((len(idx), 6 * m))
         pts = part.world_points[idx]
-        g[:, 6 * slot[i]:6 * slot[i] + 6] = _jac(pts, np.tile(up, (len(idx), 1)), part.t)
+        g[:, 6 * slot[i]:6 * slot[i] + 6] = plane_rows(pts, part.t, np.tile(up, (len(idx), 1)))
         target = -z[idx] if sign > 0 else cfg.keep - z[idx]
         rows.add(sign * g, sign * target, OUT_PRICE if sign > 0 else KEEP_PRICE)
 

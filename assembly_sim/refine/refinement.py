@@ -19,11 +19,16 @@ How:
    overlaps that pass left, as constraints;
 4. the judge (static check: interpenetration, contacts, jointed stability; judged alone, its
    joint allowance applies) rates the prediction and both candidates, the Gauss-Newton poses
-   and the projected ones (the program can open a contact the first pass held). The best
-   candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least) is
-   kept only when it is plausible and rates better than the prediction, so the refinement
-   never returns poses the judge rates worse, nor moves parts for nothing. A prediction
-   already plausible and clear of interpenetration is left as it is.
+   and the projected ones (the program can open a contact the first pass held);
+5. when neither is plausible and clear, steps 2 to 4 run again from the prediction with its
+   rotations squared: each within ``RefineConfig.square_deg`` of a rotation square to the
+   assembly's axes starts from that one, and the bounds hold it near it (the furniture prior
+   of :mod:`~assembly_sim.refine.alignment`: a frame tilted a few degrees stands on one leg).
+
+The best candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least
+from the prediction) is kept only when it is plausible and rates better than the prediction,
+so the refinement never returns poses the judge rates worse, nor moves parts for nothing. A
+prediction already plausible and clear of interpenetration is left as it is.
 
 The result is deterministic: the same inputs give the same poses, bit for bit.
 """
@@ -41,6 +46,7 @@ from assembly_sim import pose as P
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.surface import PartSurface
 from assembly_sim.physics.verdict import Verdict
+from assembly_sim.refine.alignment import square_rotations
 from assembly_sim.refine.config import RefineConfig
 from assembly_sim.refine.projection import project
 from assembly_sim.refine.solver import radius, solve
@@ -175,33 +181,23 @@ def refine_surfaces(
     if all(verdict_rank(before)):  # nothing to improve: left as it is
         return Refinement(raw, before, before, np.zeros(n), np.zeros(n), False, 0,
                           time.perf_counter() - start)
-    current = raw.copy()
+    prediction = raw.copy()
     # The floor is z = 0 (the datasets' convention); an assembly floating as a whole is lowered
     # onto it while it is refined, as the judge would, and raised back after: the judge's
     # verdict does not depend on the height, the geometric metrics do.
-    lowest = min(_lowest(surfaces[i], current[i]) for i in range(n))
+    lowest = min(_lowest(surfaces[i], prediction[i]) for i in range(n))
     lowered = lowest if lowest > cfg.capture else 0.0
-    current[:, 2] -= lowered
-    anchors = current.copy()
+    prediction[:, 2] -= lowered
     work = [thinned(s, cfg.sample_spacing) for s in surfaces]
-    grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
-    iterations = 0
-    if cfg.settle:
-        for k, i in enumerate(order):
-            res = solve(work, current, anchors, cfg, grounded, list(order[:k + 1]), [i], cfg.iterations)
-            current, iterations = res.poses, iterations + res.iterations
-    if cfg.joint_iterations:
-        res = solve(work, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
-                    cfg.joint_iterations)
-        current, iterations = res.poses, iterations + res.iterations
-    # Candidates, judged: the Gauss-Newton poses, and those the depenetration program makes of
-    # them (it takes out what the Gauss-Newton pass left, but can open a contact it held).
-    candidates = [(current, judge.judge_parts(surfaces, current))]
-    if cfg.projection_iterations:
-        grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
-        projected = project(work, current, anchors, grounded, cfg)
-        candidates.append((projected, judge.judge_parts(surfaces, projected)))
-    current, after = max(candidates, key=lambda c: (candidate_rank(c[1]), -_spread(surfaces, c[0], anchors)))
+    candidates, iterations = _candidates(surfaces, work, prediction, order, cfg, judge)
+    squared = prediction.copy()
+    squared[:, 3:], square = square_rotations(prediction[:, 3:], cfg.square_deg)
+    if square.any() and not max(c[1] for c in candidates)[0]:
+        # Not plausible and clear: again from the predicted rotations squared (the furniture
+        # prior of :mod:`~assembly_sim.refine.alignment`).
+        more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
+        candidates, iterations = candidates + more, iterations + extra
+    current, _, after = max(candidates, key=lambda c: (c[1], -_spread(surfaces, c[0], prediction)))
     current = current.copy()
     current[:, 2] += lowered
     candidate = after
@@ -212,6 +208,34 @@ def refine_surfaces(
     rotation = np.degrees(P.rotation_angle(current[:, 3:], raw[:, 3:]))
     return Refinement(current, before, after, translation, rotation, refined, iterations,
                       time.perf_counter() - start, candidate)
+
+
+def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.ndarray,
+                order: list[int], cfg: RefineConfig, judge: Judge) -> tuple[list, int]:
+    """The refinements of poses ``start`` ``(N, 7)`` (also the anchors), judged: the
+    Gauss-Newton poses, and those the depenetration program makes of them (it takes out what the
+    Gauss-Newton pass left, but can open a contact it held). Each as ``(poses, rank, verdict)``
+    (:func:`candidate_rank`), with the Gauss-Newton iterations run."""
+    n = len(surfaces)
+    current, anchors, iterations = start.copy(), start, 0
+    grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
+    if cfg.settle:
+        for k, i in enumerate(order):
+            res = solve(work, current, anchors, cfg, grounded, list(order[:k + 1]), [i], cfg.iterations)
+            current, iterations = res.poses, iterations + res.iterations
+    if cfg.joint_iterations:
+        res = solve(work, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
+                    cfg.joint_iterations)
+        current, iterations = res.poses, iterations + res.iterations
+    found = [current]
+    if cfg.projection_iterations:
+        grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
+        found.append(project(work, current, anchors, grounded, cfg))
+    out = []
+    for poses in found:
+        verdict = judge.judge_parts(surfaces, poses)
+        out.append((poses, candidate_rank(verdict), verdict))
+    return out, iterations
 
 
 def refine_poses(

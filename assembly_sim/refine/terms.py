@@ -94,6 +94,20 @@ class TermSettings:
     floor_capture: float
 
 
+def plane_rows(points: np.ndarray, centre: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """``(M, 6)`` Jacobian rows ``[n, (p - c) x n]`` of clearances along ``n`` ``(M, 3)`` at
+    ``points`` ``(M, 3)`` for a move of their part about ``centre`` ``(3,)`` (see the module
+    docstring). The cross product written out: ``np.cross`` costs more than the product itself
+    on the refinement's small arrays."""
+    r = points - centre
+    out = np.empty((len(n), 6))
+    out[:, :3] = n
+    out[:, 3] = r[:, 1] * n[:, 2] - r[:, 2] * n[:, 1]
+    out[:, 4] = r[:, 2] * n[:, 0] - r[:, 0] * n[:, 2]
+    out[:, 5] = r[:, 0] * n[:, 1] - r[:, 1] * n[:, 0]
+    return out
+
+
 def _tukey(r: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
     """Tukey's biweight of residuals ``r`` with scale ``c``: its loss and its IRLS weight.
 
@@ -229,8 +243,8 @@ def _block(side: _Side, i: int, ci: np.ndarray, j: int, cj: np.ndarray, s: TermS
     w[contact] = boost * s.contact_weight * side.areas[contact] * fade
     loss[contact] = boost * s.contact_weight * side.areas[contact] * rho
     n, p = side.n[keep], side.world[keep]
-    rows_i = np.concatenate([n, np.cross(p - ci, n)], axis=1)
-    rows_j = -np.concatenate([n, np.cross(p - cj, n)], axis=1)
+    rows_i = plane_rows(p, ci, n)
+    rows_j = -plane_rows(p, cj, n)
     return Block((i, j), (rows_i, rows_j), r[keep], w[keep], loss[keep])
 
 
@@ -311,7 +325,7 @@ def floor_block(i: int, part: Posed, s: TermSettings, grounded: bool) -> Block:
     pull = grounded & down & (z > s.clearance) & (z < s.floor_capture) & (part.surface.areas > 0)
     keep = below | pull
     up = np.tile([0.0, 0.0, 1.0], (int(keep.sum()), 1))
-    rows = np.concatenate([up, np.cross(world[keep] - part.t, up)], axis=1)
+    rows = plane_rows(world[keep], part.t, up)
     r = np.where(below, z, z - s.clearance)
     rho, fade = _tukey(r, s.floor_capture - s.clearance)
     pen_w = s.penetration_weight * np.maximum(part.surface.areas, unit_area(part.surface))
