@@ -34,3 +34,11 @@ def test_a_rotation_near_a_square_one_is_squared_and_a_far_one_is_not():
 def test_the_setting_is_checked():
     with pytest.raises(ValueError, match="square_deg"):
         RefineConfig(square_deg=45)
+
+
+def test_a_turn_that_moves_the_part_far_is_not_squared():
+    quats = P.axis_angle_to_quat(np.radians([[0.0, 0.0, 10.0]] * 2))  # 10 degrees off the identity
+    out, which = square_rotations(quats, 15.0, reach=np.array([0.1, 0.5]), max_move=0.06)
+    # 2 sin(5 deg) x reach: 0.017 for a leg, 0.087 at a board's far edge
+    assert which.tolist() == [True, False]
+    assert np.allclose(out[0], [1.0, 0.0, 0.0, 0.0]) and np.array_equal(out[1], quats[1])

@@ -32,12 +32,21 @@ def _cube_rotations() -> np.ndarray:
 CUBE_ROTATIONS = _cube_rotations()
 
 
-def square_rotations(quats: np.ndarray, max_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each rotation within ``max_deg`` of a cube rotation replaced by it.
+def square_rotations(quats: np.ndarray, max_deg: float, reach: np.ndarray | None = None,
+                     max_move: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """Each rotation within ``max_deg`` of a cube rotation replaced by it, when the turn moves
+    the part's farthest point no more than ``max_move``.
+
+    A big panel's prediction 10 degrees off square is as likely a part turned the wrong way
+    (a near-symmetric board a quarter turn out) as a tilt; squaring it would move its edges
+    far.
 
     Args:
         quats: ``(N, 4)`` unit quaternions (wxyz).
         max_deg: the largest turn that squares a rotation (0: none is squared).
+        reach: ``(N,)`` each part's farthest surface point from its centre (default: none
+            limits the turn).
+        max_move: the farthest a squaring turn may move that point.
     Returns:
         ``(N, 4)`` the quaternions, squared where near enough, and ``(N,)`` bool, which were.
     """
@@ -46,7 +55,10 @@ def square_rotations(quats: np.ndarray, max_deg: float) -> tuple[np.ndarray, np.
     # trace(C^T R) = 1 + 2 cos(angle between C and R)
     cos = (np.einsum("kij,nij->nk", CUBE_ROTATIONS, rots) - 1.0) / 2.0  # (N, 24)
     nearest = np.argmax(cos, axis=1)
-    squared = cos[np.arange(len(quats)), nearest] >= np.cos(np.radians(max_deg))
+    best = np.clip(cos[np.arange(len(quats)), nearest], -1.0, 1.0)
+    squared = best >= np.cos(np.radians(max_deg))
+    if reach is not None:
+        squared &= 2.0 * np.sin(np.arccos(best) / 2.0) * np.asarray(reach) <= max_move
     out = quats.copy()
     if squared.any():
         out[squared] = P.matrix_to_quat(CUBE_ROTATIONS[nearest[squared]])

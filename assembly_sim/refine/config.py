@@ -36,8 +36,13 @@ class RefineConfig:
             down: held-out chairs 0.51 -> 0.55 plausible, but real benches and SCD worse).
         square_deg: when the refinement leaves the assembly implausible or overlapping, it
             is refined again from the predicted rotations squared: each within this angle of
-            one square to the assembly's axes (a signed permutation of them) replaced by it
+            one square to the assembly's axes (a signed permutation of them) replaced by it,
+            when that turn moves no point of the part farther than ``square_move``
             (:mod:`~assembly_sim.refine.alignment`; 0: not tried).
+        square_move: see ``square_deg``. A big board 10 degrees off square is as likely one
+            turned a quarter turn the wrong way: squared, its far edge moves 0.064 and its
+            chamfer distance to the ground truth can grow (one held-out storage unit lost SR
+            so); at 0.04 the real products' squared refinements lose 0.04 plausible.
         parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
@@ -81,6 +86,7 @@ class RefineConfig:
     capture: float = 0.02
     floor_capture: float = 0.02
     square_deg: float = 15.0
+    square_move: float = 0.06
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
@@ -103,7 +109,7 @@ class RefineConfig:
 
     def __post_init__(self) -> None:
         positive = ("max_translation", "max_rotation_deg", "sample_spacing", "clearance", "hold",
-                    "capture", "floor_capture", "step")
+                    "capture", "floor_capture", "step", "square_move")
         for name in positive:
             value = getattr(self, name)
             if not value > 0:

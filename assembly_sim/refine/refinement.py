@@ -49,7 +49,7 @@ from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine.alignment import square_rotations
 from assembly_sim.refine.config import RefineConfig
 from assembly_sim.refine.projection import project
-from assembly_sim.refine.solver import radius, solve
+from assembly_sim.refine.solver import radius, reach, solve
 
 if TYPE_CHECKING:
     from assembly_sim.assembly import Assembly
@@ -191,7 +191,9 @@ def refine_surfaces(
     work = [thinned(s, cfg.sample_spacing) for s in surfaces]
     candidates, iterations = _candidates(surfaces, work, prediction, order, cfg, judge)
     squared = prediction.copy()
-    squared[:, 3:], square = square_rotations(prediction[:, 3:], cfg.square_deg)
+    reaches = np.array([reach(s) for s in surfaces])
+    squared[:, 3:], square = square_rotations(prediction[:, 3:], cfg.square_deg, reaches,
+                                              cfg.square_move)
     if square.any() and not max(c[1] for c in candidates)[0]:
         # Not plausible and clear: again from the predicted rotations squared (the furniture
         # prior of :mod:`~assembly_sim.refine.alignment`).
