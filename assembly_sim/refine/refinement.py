@@ -190,15 +190,15 @@ def refine_surfaces(
     prediction[:, 2] -= lowered
     work = [thinned(s, cfg.sample_spacing) for s in surfaces]
     candidates, iterations = _candidates(surfaces, work, prediction, order, cfg, judge)
-    squared = prediction.copy()
-    reaches = np.array([reach(s) for s in surfaces])
-    squared[:, 3:], square = square_rotations(prediction[:, 3:], cfg.square_deg, reaches,
-                                              cfg.square_move)
-    if square.any() and not max(c[1] for c in candidates)[0]:
+    if not max(c[1] for c in candidates)[0]:
         # Not plausible and clear: again from the predicted rotations squared (the furniture
         # prior of :mod:`~assembly_sim.refine.alignment`).
-        more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
-        candidates, iterations = candidates + more, iterations + extra
+        squared = prediction.copy()
+        squared[:, 3:], square = square_rotations(
+            prediction[:, 3:], cfg.square_deg, np.array([reach(s) for s in surfaces]), cfg.square_move)
+        if square.any():
+            more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
+            candidates, iterations = candidates + more, iterations + extra
     current, _, after = max(candidates, key=lambda c: (c[1], -_spread(surfaces, c[0], prediction)))
     current = current.copy()
     current[:, 2] += lowered
