@@ -18,7 +18,8 @@ from assembly_sim.physics.config import PhysicsConfig
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine import RefineConfig, refine_poses
-from assembly_sim.refine.refinement import candidate_rank, keep_refinement, thinned
+from assembly_sim.refine.refinement import candidate_rank, farthest_move, keep_refinement, thinned
+from assembly_sim.refine.solver import reach
 from tests.common import box_table, boxes_assembly
 
 STATIC = PhysicsConfig(modes=("jointed",))
@@ -172,6 +173,28 @@ def test_candidates_rank_plausible_and_clear_first_then_the_fewer_overlaps():
     bad = Verdict(plausible=False)
     assert candidate_rank(clear) > candidate_rank(joint) > candidate_rank(two) > candidate_rank(bad)
     assert keep_refinement(two, joint) and not keep_refinement(joint, two) and not keep_refinement(clear, bad)
+
+
+def test_a_refinement_that_only_takes_the_overlaps_out_is_kept_when_it_moved_little():
+    overlapping = Verdict(plausible=False, interpenetrating_pairs=[[0, 1]])
+    clear = Verdict(plausible=False)  # e.g. still not connected
+    assert keep_refinement(overlapping, clear, moved=0.01, clear_move=0.02)
+    assert not keep_refinement(overlapping, clear, moved=0.03, clear_move=0.02)
+    assert not keep_refinement(overlapping, clear, moved=0.0, clear_move=0.0)
+    assert not keep_refinement(clear, clear, moved=0.0, clear_move=0.02)  # no better: left as it is
+    assert not keep_refinement(overlapping, Verdict(plausible=False, interpenetrating_pairs=[[0, 2]]),
+                               moved=0.0, clear_move=0.02)
+
+
+def test_the_farthest_move_counts_the_turn_at_the_farthest_point():
+    surfaces = assembly_surfaces(box_table())
+    poses = np.tile(P.IDENTITY_POSE, (len(surfaces), 1))
+    moved = poses.copy()
+    moved[0, :3] += [0.01, 0.0, 0.0]
+    moved[1, 3:] = P.axis_angle_to_quat(np.radians([0.0, 0.0, 2.0]))
+    far = max(0.01, reach(surfaces[1]) * np.radians(2.0))
+    assert farthest_move(surfaces, moved, poses) == pytest.approx(far, rel=1e-6)
+    assert farthest_move(surfaces, poses, poses) == 0.0
 
 
 def _noisy_procedural() -> list[tuple]:

@@ -123,11 +123,25 @@ def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray)
     return float(np.sum(np.array([s.area for s in surfaces]) * (dt2 + (r * turn) ** 2)))
 
 
-def keep_refinement(before: Verdict, after: Verdict) -> bool:
+def keep_refinement(before: Verdict, after: Verdict, moved: float = np.inf,
+                    clear_move: float = 0.0) -> bool:
     """Whether refined poses judged ``after`` replace a prediction judged ``before``: when they
-    are plausible and rank better (:func:`candidate_rank`). A refinement that cannot make the
-    assembly plausible only moves parts away from the prediction, at a risk to its geometry."""
-    return bool(after.plausible) and candidate_rank(after) > candidate_rank(before)
+    rank better (:func:`candidate_rank`) and are plausible, or else are clear of
+    interpenetration with no part moved as far as ``clear_move`` (``moved``: the farthest a
+    surface point moved). A refinement that cannot make the assembly plausible moves parts
+    away from the prediction at a risk to its geometry; one that only takes the overlaps out
+    with a small move is a depenetration."""
+    if not candidate_rank(after) > candidate_rank(before):
+        return False
+    return bool(after.plausible) or (not after.interpenetrating_pairs and moved < clear_move)
+
+
+def farthest_move(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray) -> float:
+    """The farthest any part's surface moved from ``anchors`` to ``poses`` ``(N, 7)``: its
+    translation plus its turn at its farthest point (an upper bound)."""
+    dt = np.linalg.norm(poses[:, :3] - anchors[:, :3], axis=1)
+    turn = P.rotation_angle(poses[:, 3:], anchors[:, 3:])
+    return float(np.max(dt + np.array([reach(s) for s in surfaces]) * turn, initial=0.0))
 
 
 def thinned(surface: PartSurface, spacing: float) -> PartSurface:
@@ -203,7 +217,7 @@ def refine_surfaces(
     current = current.copy()
     current[:, 2] += lowered
     candidate = after
-    refined = keep_refinement(before, after)
+    refined = keep_refinement(before, after, farthest_move(surfaces, current, raw), cfg.clear_move)
     if not refined:
         current, after = raw, before
     translation = np.linalg.norm(current[:, :3] - raw[:, :3], axis=1)
