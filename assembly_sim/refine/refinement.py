@@ -26,9 +26,10 @@ How:
    of :mod:`~assembly_sim.refine.alignment`: a frame tilted a few degrees stands on one leg).
 
 The best candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least
-from the prediction) is kept only when it is plausible and rates better than the prediction,
-so the refinement never returns poses the judge rates worse, nor moves parts for nothing. A
-prediction already plausible and clear of interpenetration is left as it is.
+from the prediction) is kept when it rates better than the prediction and is plausible, or
+clear of interpenetration after a small move (:func:`keep_refinement`), so the refinement
+never returns poses the judge rates worse, nor moves parts far for nothing. A prediction
+already plausible and clear of interpenetration is left as it is.
 
 The result is deterministic: the same inputs give the same poses, bit for bit.
 """
@@ -65,7 +66,7 @@ class Refinement:
         after: its verdict on ``poses``.
         translation: ``(N,)`` how far each part moved from its prediction.
         rotation_deg: ``(N,)`` how far each part turned from its prediction (degrees).
-        refined: False when the prediction was kept (the judge rated the refinement no better).
+        refined: False when the prediction was kept (see :func:`keep_refinement`).
         iterations: Gauss-Newton iterations over all parts and passes.
         seconds: wall time of the refinement, judging included.
         candidate: the judge's verdict on the refined poses, kept or not (None when the
