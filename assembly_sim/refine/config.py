@@ -45,9 +45,8 @@ class RefineConfig:
             so); at 0.04 the real products' squared refinements lose 0.04 plausible.
         clear_move: a refinement that cannot make the assembly plausible is still kept when it
             takes out every interpenetration and moves no part's surface farther than this (a
-            depenetration; on the first 20 held-out assemblies per category: new
-            interpenetration 0.26 -> 0.19 at 0.02, SCD a little lower; 0: only plausible
-            refinements are kept).
+            depenetration; on the 500 held-out assemblies new interpenetration 0.31 -> 0.27
+            at 0.02, SCD unchanged; 0: only plausible refinements are kept).
         parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
