@@ -192,9 +192,10 @@ def test_the_farthest_move_counts_the_turn_at_the_farthest_point():
     moved = poses.copy()
     moved[0, :3] += [0.01, 0.0, 0.0]
     moved[1, 3:] = P.axis_angle_to_quat(np.radians([0.0, 0.0, 2.0]))
+    reaches = np.array([reach(s) for s in surfaces])
     far = max(0.01, reach(surfaces[1]) * np.radians(2.0))
-    assert farthest_move(surfaces, moved, poses) == pytest.approx(far, rel=1e-6)
-    assert farthest_move(surfaces, poses, poses) == 0.0
+    assert farthest_move(reaches, moved, poses) == pytest.approx(far, rel=1e-6)
+    assert farthest_move(reaches, poses, poses) == 0.0
 
 
 def _noisy_procedural() -> list[tuple]:

@@ -11,11 +11,17 @@ from tests.common import boxes_assembly
 from tests.test_refine import STATIC
 
 
+def _between_panels(name: str, thickness: float, x: float, board_z: float, label: str):
+    """Two side panels (``thickness`` thick, centred at -x and x) standing on the floor, and a
+    0.56 wide board of the same thickness at height ``board_z`` touching both inner faces."""
+    sides = [[((thickness, 0.3, 0.4), (cx, 0, 0.2))] for cx in (-x, x)]
+    board = [((0.56, 0.3, thickness), (0, 0, board_z))]
+    return boxes_assembly(name, "storage", [*sides, board], ["side", "side", label])
+
+
 def _squeezed():
-    """Two side panels on the floor and a top between them; the ground truth touches flush."""
-    sides = [[((0.04, 0.3, 0.4), (x, 0, 0.2))] for x in (-0.3, 0.3)]
-    return boxes_assembly("squeezed", "storage", [*sides, [((0.56, 0.3, 0.04), (0, 0, 0.38))]],
-                          ["side", "side", "top"])
+    """A top between two side panels; the ground truth touches flush."""
+    return _between_panels("squeezed", 0.04, 0.3, 0.38, "top")
 
 
 def test_an_overlap_the_anchors_hold_is_taken_out_and_the_contacts_stay():
@@ -41,10 +47,8 @@ def test_an_assembly_without_overlap_or_gap_does_not_move():
 
 
 def _shelf_between_panels():
-    """Two side panels on the floor and a shelf between them, touching both inner faces."""
-    sides = [[((0.02, 0.3, 0.4), (x, 0, 0.2))] for x in (-0.29, 0.29)]
-    return boxes_assembly("shelf", "storage", [*sides, [((0.56, 0.3, 0.02), (0, 0, 0.2))]],
-                          ["side", "side", "shelf"])
+    """A shelf between two side panels, touching both inner faces."""
+    return _between_panels("shelf", 0.02, 0.29, 0.2, "shelf")
 
 
 def test_a_part_poking_through_another_goes_back_the_way_it_came():

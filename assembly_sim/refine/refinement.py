@@ -137,12 +137,13 @@ def keep_refinement(before: Verdict, after: Verdict, moved: float = np.inf,
     return bool(after.plausible) or (not after.interpenetrating_pairs and moved < clear_move)
 
 
-def farthest_move(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray) -> float:
+def farthest_move(reaches: np.ndarray, poses: np.ndarray, anchors: np.ndarray) -> float:
     """The farthest any part's surface moved from ``anchors`` to ``poses`` ``(N, 7)``: its
-    translation plus its turn at its farthest point (an upper bound)."""
+    translation plus its turn at its farthest point, ``reaches`` ``(N,)`` from its centre (an
+    upper bound)."""
     dt = np.linalg.norm(poses[:, :3] - anchors[:, :3], axis=1)
     turn = P.rotation_angle(poses[:, 3:], anchors[:, 3:])
-    return float(np.max(dt + np.array([reach(s) for s in surfaces]) * turn, initial=0.0))
+    return float(np.max(dt + reaches * turn, initial=0.0))
 
 
 def thinned(surface: PartSurface, spacing: float) -> PartSurface:
@@ -169,6 +170,11 @@ def default_order(surfaces: list[PartSurface], poses: np.ndarray) -> list[int]:
 
 def _lowest(s: PartSurface, pose: np.ndarray) -> float:
     return float((s.vertices @ P.quat_to_matrix(pose[3:])[2]).min() + pose[2])
+
+
+def _grounded(surfaces: list[PartSurface], poses: np.ndarray, capture: float) -> np.ndarray:
+    """``(N,)`` bool: the parts reaching within ``capture`` of the floor."""
+    return np.array([_lowest(s, pose) < capture for s, pose in zip(surfaces, poses, strict=True)])
 
 
 def refine_surfaces(
@@ -204,13 +210,14 @@ def refine_surfaces(
     lowered = lowest if lowest > cfg.capture else 0.0
     prediction[:, 2] -= lowered
     work = [thinned(s, cfg.sample_spacing) for s in surfaces]
+    reaches = np.array([reach(s) for s in surfaces])
     candidates, iterations = _candidates(surfaces, work, prediction, order, cfg, judge)
     if not max(c[1] for c in candidates)[0]:
         # Not plausible and clear: again from the predicted rotations squared (the furniture
         # prior of :mod:`~assembly_sim.refine.alignment`).
         squared = prediction.copy()
         squared[:, 3:], square = square_rotations(
-            prediction[:, 3:], cfg.square_deg, np.array([reach(s) for s in surfaces]), cfg.square_move)
+            prediction[:, 3:], cfg.square_deg, reaches, cfg.square_move)
         if square.any():
             more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
             candidates, iterations = candidates + more, iterations + extra
@@ -218,7 +225,7 @@ def refine_surfaces(
     current = current.copy()
     current[:, 2] += lowered
     candidate = after
-    refined = keep_refinement(before, after, farthest_move(surfaces, current, raw), cfg.clear_move)
+    refined = keep_refinement(before, after, farthest_move(reaches, current, raw), cfg.clear_move)
     if not refined:
         current, after = raw, before
     translation = np.linalg.norm(current[:, :3] - raw[:, :3], axis=1)
@@ -235,7 +242,7 @@ def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.
     (:func:`candidate_rank`), with the Gauss-Newton iterations run."""
     n = len(surfaces)
     current, anchors, iterations = start.copy(), start, 0
-    grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
+    grounded = _grounded(surfaces, current, cfg.capture)
     if cfg.settle:
         for k, i in enumerate(order):
             res = solve(work, current, anchors, cfg, grounded, list(order[:k + 1]), [i], cfg.iterations)
@@ -246,8 +253,7 @@ def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.
         current, iterations = res.poses, iterations + res.iterations
     found = [current]
     if cfg.projection_iterations:
-        grounded = np.array([_lowest(surfaces[i], current[i]) < cfg.capture for i in range(n)])
-        found.append(project(work, current, anchors, grounded, cfg))
+        found.append(project(work, current, anchors, _grounded(surfaces, current, cfg.capture), cfg))
     out = []
     for poses in found:
         verdict = judge.judge_parts(surfaces, poses)
