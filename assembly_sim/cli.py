@@ -322,6 +322,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
                    help="manual (every step) or final (final image only); must match the checkpoint")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--no-image-fit", action="store_true", help="keep the poses unfitted to the drawings")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_predict)
@@ -330,15 +331,17 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
 def _cmd_predict(args: argparse.Namespace) -> int:
     _output_file(args.out, "--out", args.overwrite)
     _torch_options(args.device, args.threads)
-    from model.predict import predict_dataset
+    from model.predict import DEFAULT_IMAGE_FIT, predict_dataset
 
     s = predict_dataset(args.dataset, args.checkpoint, args.out, order=args.order,
-                        conditioning=args.conditioning, device=args.device,
-                        progress=not args.no_progress, threads=args.threads)
+                        conditioning=args.conditioning, device=args.device, progress=not args.no_progress,
+                        threads=args.threads, image_fit=None if args.no_image_fit else DEFAULT_IMAGE_FIT)
+    fit = f"{s['image_fit_moved']} parts moved" if s["image_fit"] else "off"
     print(f"predictions: {args.out} ({s['assemblies']} assemblies, order {s['order']}, "
-          f"conditioning {s['conditioning']}, {s['device']})")
+          f"conditioning {s['conditioning']}, {s['device']}; image fit: {fit})")
     print(f"latency per assembly: mean {s['latency_ms_mean']:.1f} ms, median {s['latency_ms_median']:.1f} "
-          f"ms, max {s['latency_ms_max']:.1f} ms (model only; reading inputs {s['input_ms_mean']:.1f} ms)")
+          f"ms, max {s['latency_ms_max']:.1f} ms (model only; reading inputs {s['input_ms_mean']:.1f} ms, "
+          f"image fit {s['image_fit_ms_mean']:.0f} ms)")
     return 0
 
 
@@ -437,17 +440,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     result = demo.run_demo(args.out, predict, args.count, seed, args.workers, progress=progress)
     print(demo.summaries_text(result))
     t = result["timings"]
-    stages = ", ".join(f"{k} {v:.1f}" for k, v in t.items())
-    print(f"stage times (s): {stages}; total {sum(t.values()):.1f}")
+    print(f"stage times (s): {', '.join(f'{k} {v:.1f}' for k, v in t.items())}; total {sum(t.values()):.1f}")
     print(f"predict latency: {result['predict']['latency_ms_mean']:.0f} ms per assembly")
     print(f"report: {result['report']}")
     summary = result["summary"]
     if summary["failed"]:
         print(f"{len(summary['failed'])} assemblies failed (named above); the report leaves them out",
               file=sys.stderr)
-    if summary.get("input_errors"):
-        return 2
-    return 1 if summary["failed"] else 0
+    return 2 if summary.get("input_errors") else 1 if summary["failed"] else 0
 
 
 COMMANDS = [

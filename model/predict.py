@@ -8,6 +8,10 @@ objects (poses in the dataset's part order, world frame, unit quaternions with `
 Order modes: ``predicted`` (the order model's Hungarian assignment feeds the positional
 encodings; the output order is the parts sorted by assigned step), ``gt`` (the manual's own
 steps: the upper bound) and ``none`` (a model trained without positional guidance).
+
+With a manual to guide it (every step conditioning, and an order), each predicted pose is then
+fitted to the manual's step drawings (:func:`assembly_sim.manual.image_fit.fit_to_manual`: a part
+slid in the image plane onto the lines its step adds); ``image_fit=None`` turns that off.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from tqdm import tqdm
 
 from assembly_sim import pose as P
 from assembly_sim.errors import UserError
+from assembly_sim.manual.image_fit import DEFAULT_IMAGE_FIT, ImageFitConfig, fit_to_manual
 from assembly_sim.predictions_file import Prediction, write_predictions
 from model.config import RunConfig
 from model.data import Batch, collate, encoder_points, make_sample, manual_folder_name, render_hint
@@ -108,13 +113,14 @@ def predict_dataset(
     device: str | None = None,
     progress: bool = True,
     threads: int | None = None,
+    image_fit: ImageFitConfig | None = DEFAULT_IMAGE_FIT,
 ) -> dict[str, Any]:
     """Predict every assembly of the dataset at ``data`` and write the predictions file ``out``.
 
     Returns the summary of :func:`predict_assemblies`.
     """
     predictions, summary = predict_assemblies(
-        data, checkpoint, order, conditioning, device, progress, threads
+        data, checkpoint, order, conditioning, device, progress, threads, image_fit
     )
     write_predictions(out, predictions)
     return summary
@@ -128,12 +134,15 @@ def predict_assemblies(
     device: str | None = None,
     progress: bool = True,
     threads: int | None = None,
+    image_fit: ImageFitConfig | None = DEFAULT_IMAGE_FIT,
 ) -> tuple[dict[str, Prediction], dict[str, Any]]:
     """Predict every assembly of the dataset at ``data``.
 
-    Returns the predictions by assembly id and a summary: counts and latency per assembly in
-    milliseconds (model only: order model, Hungarian matching and pose model; reading the
-    inputs is timed apart).
+    ``image_fit``: the settings of the fit to the manual's drawings (None: no fit; it only runs
+    with every step's image and an order). Returns the predictions by assembly id and a summary:
+    counts, latency per assembly in milliseconds (model only: order model, Hungarian matching and
+    pose model; reading the inputs and the image fit are timed apart) and the parts the image
+    fit moved.
     """
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.manual import Manual
@@ -145,7 +154,10 @@ def predict_assemblies(
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     cfg, models = load_models(checkpoint, dev)
     order = order or default_order_mode(cfg)
-    check_modes(cfg, models, order, conditioning or cfg.model.conditioning, str(checkpoint))
+    conditioning = conditioning or cfg.model.conditioning
+    check_modes(cfg, models, order, conditioning, str(checkpoint))
+    if conditioning != "manual" or order == "none":
+        image_fit = None  # the fit reads every step's drawing and the step of each part
     ds = load_dataset(data, max_parts=max(cfg.model.max_parts, 64))
     if len(ds) == 0:
         raise UserError("dataset has no assemblies", data)
@@ -158,7 +170,7 @@ def predict_assemblies(
                 data,
             )
     predictions: dict[str, Prediction] = {}
-    latencies, io_times = [], []
+    latencies, io_times, fit_times, moved = [], [], [], 0
     bar = tqdm(ds.ids, desc="predict", unit="asm", disable=not progress)
     for assembly_id in bar:
         t0 = time.perf_counter()
@@ -166,7 +178,8 @@ def predict_assemblies(
         if not (folder / MANUAL_JSON).exists():
             raise UserError(f"no rendered manual ({sub}/); run '{render_hint(cfg)}' first", folder.parent)
         asm = ds.get(assembly_id)
-        sample = make_sample(asm, Manual.load(folder), cfg, folder)
+        manual = Manual.load(folder)
+        sample = make_sample(asm, manual, cfg, folder)
         batch = collate([sample]).to(dev)
         t1 = time.perf_counter()
         steps, poses = infer_batch(cfg, models, batch, order)
@@ -175,19 +188,24 @@ def predict_assemblies(
         t2 = time.perf_counter()
         io_times.append(t1 - t0)
         latencies.append(t2 - t1)
-        predictions[asm.id] = Prediction(
-            unit_poses(poses[0, : asm.n_parts].cpu().numpy()),
-            None if steps is None else order_from_steps(steps[0]),
-        )
+        posed = unit_poses(poses[0, : asm.n_parts].cpu().numpy())
+        if image_fit is not None:
+            fit = fit_to_manual(asm, manual, posed, steps[0], image_fit)
+            posed, moved = fit.poses, moved + int(fit.moved.sum())
+            fit_times.append(time.perf_counter() - t2)
+        predictions[asm.id] = Prediction(posed, None if steps is None else order_from_steps(steps[0]))
         bar.set_postfix(ms=f"{1e3 * latencies[-1]:.0f}")
     lat = np.asarray(latencies) * 1e3
     return predictions, {
         "assemblies": len(predictions),
         "order": order,
-        "conditioning": cfg.model.conditioning,
+        "conditioning": conditioning,
         "device": str(dev),
         "latency_ms_mean": float(lat.mean()),
         "latency_ms_median": float(np.median(lat)),
         "latency_ms_max": float(lat.max()),
         "input_ms_mean": float(np.mean(io_times) * 1e3),
+        "image_fit": image_fit is not None,
+        "image_fit_ms_mean": float(np.mean(fit_times) * 1e3) if fit_times else 0.0,
+        "image_fit_moved": moved,
     }

@@ -1,0 +1,204 @@
+"""Predicted poses fitted to the manual's step drawings: each part slid in the image plane.
+
+A pose network places a part about where its step diagram shows it, but not exactly: on the 26
+real products, with the ground-truth order, 85 of 260 parts miss PA's threshold, and their
+translation error is 0.03-0.04 in the image plane and 0.11 in depth (medians, in the manual
+camera's frame). The drawing pins down the image plane. So each step of the prediction is drawn
+as the manual draws it (:func:`~assembly_sim.manual.manual.render_manual`: parts composited in
+the predicted order, step by step, from the step's camera), and the lines that step adds (its
+*new ink*: line pixels that were paper the step before) are compared with the manual's own new
+ink of that step. The shift of the predicted new ink that best matches the manual's (the sum of
+the two mean truncated distances, one from each side) moves the part at its own depth, when it
+matches clearly better than where it was and matches well: a part assigned to the wrong step,
+or one whose lines the manual hides, matches no shift well and stays.
+
+Depth is left alone: a shift in scale would say it, but fitted scales made the real products
+worse (PA 0.69 -> 0.60 with the ground-truth order), whereas image-plane shifts make them better
+(0.69 -> 0.75) and leave the procedural test set as it is.
+Steps that add more than one part are left as they are (their new ink mixes the parts).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from assembly_sim.assembly import Assembly
+from assembly_sim.manual.lines import (
+    DEFAULT_STYLE,
+    Compositor,
+    LineStyle,
+    downsample_lines,
+    part_layers,
+    supersampled,
+)
+from assembly_sim.manual.manual import Manual
+
+INK = 128  # a pixel darker than this is a line
+
+
+@dataclass(frozen=True)
+class ImageFitConfig:
+    """Settings of :func:`fit_to_manual` (pixels of the manual's images).
+
+    Attributes:
+        window_px: the largest shift tried along each image axis.
+        coarse_px: the shifts are searched on a grid this coarse, then to the pixel around the best.
+        truncate_px: a line pixel farther than this from the other drawing's lines costs this much
+            (an occluded or missing line costs a bounded amount).
+        accept_px: a part moves only when its best match costs less than this (a good match) ...
+        margin_px: ... and at least this much less than where it was.
+    """
+
+    window_px: int = 24
+    coarse_px: int = 3
+    truncate_px: float = 8.0
+    accept_px: float = 4.0
+    margin_px: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.window_px < 1 or self.coarse_px < 1:
+            raise ValueError("window_px and coarse_px must be at least 1")
+        if not (self.truncate_px > 0 and self.accept_px > 0 and self.margin_px >= 0):
+            raise ValueError("truncate_px and accept_px must be positive, margin_px not negative")
+
+
+@dataclass
+class ImageFit:
+    """Result of :func:`fit_to_manual`.
+
+    Attributes:
+        poses: ``(N, 7)`` the poses, moved parts shifted.
+        shifts_px: ``(N, 2)`` image shift ``(du, dv)`` applied to each part (zeros: not moved).
+        cost_before: ``(N,)`` match cost of each part's new ink at its predicted pose (pixels;
+            NaN where it was not fitted: a multi-part step, or no new ink on either side).
+        cost_after: ``(N,)`` the same after the fit.
+    """
+
+    poses: np.ndarray
+    shifts_px: np.ndarray
+    cost_before: np.ndarray
+    cost_after: np.ndarray
+
+    @property
+    def moved(self) -> np.ndarray:
+        """``(N,)`` bool: the parts the fit moved."""
+        return np.any(self.shifts_px != 0, axis=1)
+
+
+def _costs(points: np.ndarray, dist_to_manual: np.ndarray, manual_points: np.ndarray,
+           dist_to_points: np.ndarray, shifts: np.ndarray, truncate: float) -> np.ndarray:
+    """``(K,)`` match cost of the predicted line pixels ``points`` ``(M, 2)`` shifted by each of
+    ``shifts`` ``(K, 2)``: the mean truncated distance from them to the manual's lines plus that
+    from the manual's line pixels ``manual_points`` ``(L, 2)`` to them (distance maps ``(H, W)``)."""
+
+    def lookup(dist: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        h, w = dist.shape
+        x, y = np.rint(uv[..., 0]).astype(np.int64), np.rint(uv[..., 1]).astype(np.int64)
+        off = (x < 0) | (x >= w) | (y < 0) | (y >= h)
+        near = dist[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)]
+        return np.where(off, truncate, np.minimum(near, truncate))
+
+    forward = lookup(dist_to_manual, points[None] + shifts[:, None]).mean(axis=1)
+    backward = lookup(dist_to_points, manual_points[None] - shifts[:, None]).mean(axis=1)
+    return forward + backward
+
+
+DEFAULT_IMAGE_FIT = ImageFitConfig()
+
+
+def best_shift(predicted: np.ndarray, manual: np.ndarray,
+               config: ImageFitConfig) -> tuple[float, float, np.ndarray]:
+    """How well the line mask ``predicted`` ``(H, W)`` matches ``manual`` ``(H, W)``, unmoved and
+    at its best shift: ``(cost at zero shift, best cost, best shift (du, dv))``."""
+    points = np.argwhere(predicted)[:, ::-1].astype(np.float64)
+    manual_points = np.argwhere(manual)[:, ::-1].astype(np.float64)
+    maps = (distance_transform_edt(~manual), manual_points, distance_transform_edt(~predicted))
+
+    def costs(shifts: np.ndarray) -> np.ndarray:
+        return _costs(points, maps[0], maps[1], maps[2], shifts, config.truncate_px)
+
+    def grid(centre: np.ndarray, reach: int, step: int) -> np.ndarray:
+        axis = np.arange(-reach, reach + 1, step, dtype=np.float64)
+        return centre + np.stack(np.meshgrid(axis, axis), axis=-1).reshape(-1, 2)
+
+    before = float(costs(np.zeros((1, 2)))[0])
+    coarse = grid(np.zeros(2), config.window_px, config.coarse_px)
+    centre = coarse[int(np.argmin(costs(coarse)))]
+    fine = grid(centre, config.coarse_px - 1, 1)
+    found = costs(fine)
+    k = int(np.argmin(found))
+    return before, float(found[k]), fine[k]
+
+
+def manual_style(manual: Manual) -> LineStyle:
+    """The line style the manual was drawn with (its metadata), or the default."""
+    style = manual.metadata.get("style") or {}
+    fields = {k: style[k] for k in ("supersample", "line_width", "crease_deg", "gap_px") if k in style}
+    return LineStyle(**fields) if fields else DEFAULT_STYLE
+
+
+def fit_to_manual(
+    assembly: Assembly,
+    manual: Manual,
+    poses: np.ndarray,
+    part_steps: np.ndarray,
+    config: ImageFitConfig | None = None,
+) -> ImageFit:
+    """Slide each part of a predicted assembly in the image plane onto its step's drawing.
+
+    Args:
+        assembly: the parts (their meshes; ground-truth poses are not read).
+        manual: the assembly's manual: its step images and cameras (not its step contents).
+        poses: ``(N, 7)`` predicted poses.
+        part_steps: ``(N,)`` the predicted step of each part (indices into the manual's steps).
+        config: the settings (default :class:`ImageFitConfig`).
+    Returns:
+        An :class:`ImageFit`.
+    """
+    cfg = config or ImageFitConfig()
+    poses = np.array(poses, dtype=np.float64)
+    part_steps = np.asarray(part_steps, dtype=np.int64)
+    n = assembly.n_parts
+    if poses.shape != (n, 7) or part_steps.shape != (n,):
+        raise ValueError(f"expected ({n}, 7) poses and ({n},) steps, got {poses.shape}, {part_steps.shape}")
+    if n and (part_steps.min() < 0 or part_steps.max() >= manual.n_steps):
+        raise ValueError(f"steps must be in 0..{manual.n_steps - 1}")
+    style = manual_style(manual)
+    s = int(style.supersample)
+    shifts = np.zeros((n, 2))
+    before, after = np.full(n, np.nan), np.full(n, np.nan)
+    world = [assembly.world_vertices(i, poses) for i in range(n)]
+    faces = [p.faces for p in assembly.parts]
+    compositors: dict[int, tuple[Compositor, np.ndarray]] = {}
+    for k in range(manual.n_steps):
+        parts = np.flatnonzero(part_steps == k)
+        view, camera = manual.views[k], manual.cameras[k]
+        fine = supersampled(camera, s)
+        if view not in compositors:
+            blank = np.zeros((camera.height, camera.width), dtype=bool)
+            compositors[view] = (Compositor(fine.height, fine.width), blank)
+        comp, drawn = compositors[view]
+        # Each part is drawn where it was predicted: the later steps see it there (a compositor
+        # cannot take a layer out again), as the pose network saw its own placement.
+        layers = part_layers([world[i] for i in parts], [faces[i] for i in parts], fine, style)
+        for i, layer in zip(parts, layers, strict=True):
+            comp.add(layer, int(i))
+        lines = downsample_lines(comp.line_mask(style), s) < INK
+        new, compositors[view] = lines & ~drawn, (comp, lines)
+        page = manual.images[k] < INK
+        manual_new = page & ~(manual.images[k - 1] < INK) if k else page
+        if len(parts) != 1 or new.sum() < 10 or manual_new.sum() < 10:
+            continue
+        i = int(parts[0])
+        cost0, cost1, shift = best_shift(new, manual_new, cfg)
+        before[i] = after[i] = cost0
+        if cost1 < min(cfg.accept_px, cost0 - cfg.margin_px):
+            ext, intr = camera.extrinsic, camera.intrinsic
+            depth = float((ext[:3, :3] @ world[i].mean(axis=0) + ext[:3, 3])[2])
+            move_cam = np.array([shift[0] / intr[0, 0] * depth, shift[1] / intr[1, 1] * depth, 0.0])
+            poses[i, :3] += ext[:3, :3].T @ move_cam
+            shifts[i], after[i] = shift, cost1
+    return ImageFit(poses, shifts, before, after)

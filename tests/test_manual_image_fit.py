@@ -1,0 +1,99 @@
+"""Tests of the fit of predicted poses to the manual's step drawings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assembly_sim.manual import render_manual
+from assembly_sim.manual.image_fit import ImageFitConfig, best_shift, fit_to_manual
+from tests.common import box_table
+
+
+def _steps(order: list[int]) -> np.ndarray:
+    steps = np.empty(len(order), dtype=np.int64)
+    steps[np.asarray(order)] = np.arange(len(order))
+    return steps
+
+
+@pytest.fixture(scope="module")
+def table():
+    asm = box_table()
+    return asm, render_manual(asm)
+
+
+def _image_plane_offset(manual, step: int, du: float, dv: float, depth_of: np.ndarray) -> np.ndarray:
+    """The world translation that moves a point at ``depth_of`` by ``(du, dv)`` pixels in the
+    camera of ``step`` at the same depth."""
+    cam = manual.cameras[step]
+    ext, k = cam.extrinsic, cam.intrinsic
+    depth = float((ext[:3, :3] @ depth_of + ext[:3, 3])[2])
+    return ext[:3, :3].T @ np.array([du / k[0, 0] * depth, dv / k[1, 1] * depth, 0.0])
+
+
+def test_a_part_shifted_in_the_image_plane_is_moved_back(table):
+    asm, manual = table
+    steps = _steps(manual.order)
+    poses = asm.poses.copy()
+    top = 0
+    centre = asm.world_points()[top].mean(axis=0)
+    offset = _image_plane_offset(manual, int(steps[top]), 7.0, -5.0, centre)
+    poses[top, :3] += offset
+    fit = fit_to_manual(asm, manual, poses, steps)
+    assert fit.moved[top] and not fit.moved[1:].any()
+    assert np.allclose(fit.shifts_px[top], [-7.0, 5.0], atol=1.0)
+    # Back to within about a pixel's footprint of the ground truth, and the part's cost fell.
+    assert np.linalg.norm(fit.poses[top, :3] - asm.poses[top, :3]) < 0.2 * np.linalg.norm(offset)
+    assert fit.cost_after[top] < fit.cost_before[top]
+    assert np.array_equal(fit.poses[:, 3:], poses[:, 3:])  # rotations are never changed
+
+
+def test_ground_truth_poses_stay_where_they_are(table):
+    asm, manual = table
+    fit = fit_to_manual(asm, manual, asm.poses, _steps(manual.order))
+    assert not fit.moved.any()
+    assert np.array_equal(fit.poses, asm.poses)
+    assert np.nanmax(fit.cost_before) < 0.5
+
+
+def test_a_part_in_the_wrong_step_matches_nothing_well_and_stays(table):
+    asm, manual = table
+    order = list(manual.order)
+    top = order.index(0)
+    order[0], order[top] = order[top], order[0]  # the top drawn first, a leg last
+    fit = fit_to_manual(asm, manual, asm.poses, _steps(order))
+    assert not fit.moved[0]
+    assert fit.cost_before[0] > ImageFitConfig().accept_px
+
+
+def test_multi_part_steps_are_left_alone():
+    asm = box_table()
+    manual = render_manual(asm, multi_part=True)
+    steps = np.array([next(k for k, s in enumerate(manual.step_parts) if i in s) for i in range(asm.n_parts)])
+    poses = asm.poses.copy()
+    poses[1:, 0] += 0.03
+    fit = fit_to_manual(asm, manual, poses, steps)
+    legs = [i for i in range(asm.n_parts) if len(manual.step_parts[steps[i]]) > 1]
+    assert legs and not fit.moved[legs].any() and np.isnan(fit.cost_before[legs]).all()
+
+
+def test_best_shift_finds_a_known_shift_of_a_drawing():
+    img = np.zeros((64, 64), dtype=bool)
+    img[20:40, 20] = img[20:40, 39] = img[20, 20:40] = img[39, 20:40] = True
+    moved = np.roll(np.roll(img, 4, axis=1), -6, axis=0)
+    before, after, shift = best_shift(img, moved, ImageFitConfig())
+    assert np.array_equal(shift, [4.0, -6.0])
+    assert after == 0.0 < before
+
+
+def test_bad_input_is_rejected(table):
+    asm, manual = table
+    steps = _steps(manual.order)
+    with pytest.raises(ValueError, match="poses"):
+        fit_to_manual(asm, manual, asm.poses[:2], steps)
+    with pytest.raises(ValueError, match="steps must be"):
+        fit_to_manual(asm, manual, asm.poses, steps + 10)
+    with pytest.raises(ValueError):
+        ImageFitConfig(window_px=0)
+    with pytest.raises(ValueError):
+        ImageFitConfig(accept_px=0.0)
