@@ -10,6 +10,8 @@ All functions take numpy arrays and broadcast over leading batch dimensions.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
@@ -193,6 +195,22 @@ def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     """Scalar-last (PyBullet, SciPy) to scalar-first."""
     q = np.asarray(q, dtype=np.float64)
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def _cube_rotations() -> np.ndarray:
+    """``(24, 3, 3)`` the proper signed permutation matrices, the identity first."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[range(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                out.append(m)
+    return np.stack(out)
+
+
+CUBE_ROTATIONS = _cube_rotations()
+"""``(24, 3, 3)``: the rotations of a cube (square turns of a part's axes), the identity first."""
 
 
 UNIT_TOLERANCE = 1e-3

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from assembly_sim import pose as P
 from assembly_sim.manual import render_manual
 from assembly_sim.manual.image_fit import ImageFitConfig, best_shift, fit_to_manual
-from tests.common import box_table
+from assembly_sim.metrics.assembly_metrics import assembly_metrics
+from tests.common import box_table, boxes_assembly
 
 
 def _steps(order: list[int]) -> np.ndarray:
@@ -40,12 +42,31 @@ def test_a_part_shifted_in_the_image_plane_is_moved_back(table):
     offset = _image_plane_offset(manual, int(steps[top]), 7.0, -5.0, centre)
     poses[top, :3] += offset
     fit = fit_to_manual(asm, manual, poses, steps)
-    assert fit.moved[top] and not fit.moved[1:].any()
+    assert fit.moved[top] and not fit.moved[1:].any() and not fit.turned.any()
     assert np.allclose(fit.shifts_px[top], [-7.0, 5.0], atol=1.0)
     # Back to within about a pixel's footprint of the ground truth, and the part's cost fell.
     assert np.linalg.norm(fit.poses[top, :3] - asm.poses[top, :3]) < 0.2 * np.linalg.norm(offset)
     assert fit.cost_after[top] < fit.cost_before[top]
     assert np.array_equal(fit.poses[:, 3:], poses[:, 3:])  # rotations are never changed
+
+
+def test_a_part_turned_a_quarter_turn_is_turned_back():
+    # A bench seat (a long, wide board) drawn turned a quarter turn about its thin axis is a
+    # different drawing; the turn search finds the square turn that undoes it.
+    asm = boxes_assembly("bench", "bench", [
+        [((0.06, 0.3, 0.4), (-0.5, 0.0, 0.2))], [((0.06, 0.3, 0.4), (0.5, 0.0, 0.2))],
+        [((1.1, 0.35, 0.05), (0.0, 0.0, 0.425))]], ["leg", "leg", "seat"])
+    manual = render_manual(asm)
+    poses = asm.poses.copy()
+    seat = 2
+    thin = int(np.argmin(np.ptp(asm.parts[seat].vertices, axis=0)))
+    quarter = P.axis_angle_to_quat(np.eye(3)[thin] * np.pi / 2)
+    poses[seat, 3:] = P.quat_multiply(poses[seat, 3:], quarter)
+    fit = fit_to_manual(asm, manual, poses, _steps(manual.order))
+    assert fit.turned[seat] and not fit.turned[:seat].any()
+    assert np.degrees(P.rotation_angle(fit.poses[seat, 3:], asm.poses[seat, 3:])) < 1e-6 or \
+        assembly_metrics(asm, fit.poses)["pa"] == 1.0
+    assert fit.cost_after[seat] < fit.cost_before[seat]
 
 
 def test_ground_truth_poses_stay_where_they_are(table):
@@ -97,3 +118,5 @@ def test_bad_input_is_rejected(table):
         ImageFitConfig(window_px=0)
     with pytest.raises(ValueError):
         ImageFitConfig(accept_px=0.0)
+    with pytest.raises(ValueError):
+        ImageFitConfig(turn_margin_px=-1.0)

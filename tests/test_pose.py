@@ -72,3 +72,11 @@ def test_validate_poses():
     bad[2, 3] = 2.0
     assert "not unit" in P.validate_poses(bad)
     assert "shape" in P.validate_poses(good[:, :6])
+
+
+def test_the_cube_rotations_are_the_24_proper_ones_identity_first():
+    assert P.CUBE_ROTATIONS.shape == (24, 3, 3)
+    assert np.array_equal(P.CUBE_ROTATIONS[0], np.eye(3))
+    assert np.allclose(np.linalg.det(P.CUBE_ROTATIONS), 1.0)
+    assert len({m.tobytes() for m in P.CUBE_ROTATIONS}) == 24
+    assert np.allclose(np.abs(P.CUBE_ROTATIONS).sum(axis=1), 1.0)  # signed permutations

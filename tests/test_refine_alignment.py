@@ -4,15 +4,9 @@ import numpy as np
 import pytest
 
 from assembly_sim import pose as P
-from assembly_sim.refine.alignment import CUBE_ROTATIONS, square_rotations
+from assembly_sim.pose import CUBE_ROTATIONS
+from assembly_sim.refine.alignment import square_rotations
 from assembly_sim.refine.config import RefineConfig
-
-
-def test_the_cube_rotations_are_the_24_proper_ones():
-    assert CUBE_ROTATIONS.shape == (24, 3, 3)
-    assert np.allclose(np.linalg.det(CUBE_ROTATIONS), 1.0)
-    assert len({m.tobytes() for m in CUBE_ROTATIONS}) == 24
-    assert np.allclose(np.abs(CUBE_ROTATIONS).sum(axis=1), 1.0)  # signed permutations
 
 
 def test_a_rotation_near_a_square_one_is_squared_and_a_far_one_is_not():

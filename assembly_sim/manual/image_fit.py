@@ -1,21 +1,25 @@
-"""Predicted poses fitted to the manual's step drawings: each part slid in the image plane.
+"""Predicted poses fitted to the manual's step drawings: square turns and image-plane slides.
 
 A pose network places a part about where its step diagram shows it, but not exactly: on the 26
-real products, with the ground-truth order, 85 of 260 parts miss PA's threshold, and their
+real products, with the ground-truth order, 85 of 260 parts miss PA's threshold; their
 translation error is 0.03-0.04 in the image plane and 0.11 in depth (medians, in the manual
-camera's frame). The drawing pins down the image plane. So each step of the prediction is drawn
-as the manual draws it (:func:`~assembly_sim.manual.manual.render_manual`: parts composited in
-the predicted order, step by step, from the step's camera), and the lines that step adds (its
-*new ink*: line pixels that were paper the step before) are compared with the manual's own new
-ink of that step. The shift of the predicted new ink that best matches the manual's (the sum of
-the two mean truncated distances, one from each side) moves the part at its own depth, when it
-matches clearly better than where it was and matches well: a part assigned to the wrong step,
-or one whose lines the manual hides, matches no shift well and stays.
+camera's frame), and some are turned a quarter or half turn about an axis. The drawing pins down
+both the image plane and such turns. So each step of the prediction is drawn as the manual draws
+it (:func:`~assembly_sim.manual.manual.render_manual`: parts composited in the predicted order,
+step by step, from the step's camera), and the lines that step adds (its *new ink*: line pixels
+that were paper the step before) are compared with the manual's own new ink of that step. The
+cost of a match is the sum of two mean truncated distances, from each drawing's line pixels to
+the other's, at the best image shift (:func:`best_shift`).
 
-Depth is left alone: a shift in scale would say it, but fitted scales made the real products
-worse (PA 0.69 -> 0.60 with the ground-truth order), whereas image-plane shifts make them better
-(0.69 -> 0.75) and leave the procedural test set as it is.
-Steps that add more than one part are left as they are (their new ink mixes the parts).
+- A part that matches poorly is tried in the other 23 square turns of its axes (a signed
+  permutation, about its canonical origin), and turned when one matches clearly better.
+- The best shift then moves the part at its own depth, when it matches well and clearly better
+  than no shift: a part assigned to the wrong step, or one whose lines the manual hides,
+  matches no shift well and stays.
+
+Depth is left alone: fitting the drawing's scale too made the real products worse (PA 0.69 ->
+0.60 with the ground-truth order). Steps that add more than one part are left as they are
+(their new ink mixes the parts).
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from assembly_sim import pose as P
 from assembly_sim.assembly import Assembly
+from assembly_sim.camera import Camera
 from assembly_sim.manual.lines import (
     DEFAULT_STYLE,
     Compositor,
@@ -50,6 +56,9 @@ class ImageFitConfig:
             (an occluded or missing line costs a bounded amount).
         accept_px: a part moves only when its best match costs less than this (a good match) ...
         margin_px: ... and at least this much less than where it was.
+        turn_px: a part matching no better than this, shifted or not, is tried in the 23 other
+            square turns of its axes (about its canonical origin) ...
+        turn_margin_px: ... and turned when one matches at least this much better.
     """
 
     window_px: int = 24
@@ -57,12 +66,16 @@ class ImageFitConfig:
     truncate_px: float = 8.0
     accept_px: float = 4.0
     margin_px: float = 0.3
+    turn_px: float = 2.0
+    turn_margin_px: float = 0.5
 
     def __post_init__(self) -> None:
         if self.window_px < 1 or self.coarse_px < 1:
             raise ValueError("window_px and coarse_px must be at least 1")
-        if not (self.truncate_px > 0 and self.accept_px > 0 and self.margin_px >= 0):
-            raise ValueError("truncate_px and accept_px must be positive, margin_px not negative")
+        if not (self.truncate_px > 0 and self.accept_px > 0):
+            raise ValueError("truncate_px and accept_px must be positive")
+        if min(self.margin_px, self.turn_px, self.turn_margin_px) < 0:
+            raise ValueError("margin_px, turn_px and turn_margin_px must not be negative")
 
 
 @dataclass
@@ -70,22 +83,24 @@ class ImageFit:
     """Result of :func:`fit_to_manual`.
 
     Attributes:
-        poses: ``(N, 7)`` the poses, moved parts shifted.
-        shifts_px: ``(N, 2)`` image shift ``(du, dv)`` applied to each part (zeros: not moved).
+        poses: ``(N, 7)`` the poses, fitted.
+        shifts_px: ``(N, 2)`` image shift ``(du, dv)`` applied to each part (zeros: not shifted).
+        turned: ``(N,)`` bool: the parts given a square turn.
         cost_before: ``(N,)`` match cost of each part's new ink at its predicted pose (pixels;
             NaN where it was not fitted: a multi-part step, or no new ink on either side).
-        cost_after: ``(N,)`` the same after the fit.
+        cost_after: ``(N,)`` the same at the fitted pose.
     """
 
     poses: np.ndarray
     shifts_px: np.ndarray
+    turned: np.ndarray
     cost_before: np.ndarray
     cost_after: np.ndarray
 
     @property
     def moved(self) -> np.ndarray:
-        """``(N,)`` bool: the parts the fit moved."""
-        return np.any(self.shifts_px != 0, axis=1)
+        """``(N,)`` bool: the parts the fit moved (shifted or turned)."""
+        return np.any(self.shifts_px != 0, axis=1) | self.turned
 
 
 def _costs(points: np.ndarray, dist_to_manual: np.ndarray, manual_points: np.ndarray,
@@ -140,6 +155,23 @@ def manual_style(manual: Manual) -> LineStyle:
     return LineStyle(**fields) if fields else DEFAULT_STYLE
 
 
+@dataclass
+class _Drawn:
+    """A view's prediction drawn up to some step: its compositor and its line pixels ``(H, W)``."""
+
+    comp: Compositor
+    lines: np.ndarray
+
+
+def _with_part(drawn: _Drawn, vertices: np.ndarray, faces: np.ndarray, part: int, fine: Camera,
+               style: LineStyle) -> tuple[_Drawn, np.ndarray]:
+    """``drawn`` with one more part posed at ``vertices`` ``(V, 3)``, and that part's new ink."""
+    comp = drawn.comp.copy()
+    comp.add(part_layers([vertices], [faces], fine, style)[0], part)
+    lines = downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
+    return _Drawn(comp, lines), lines & ~drawn.lines
+
+
 def fit_to_manual(
     assembly: Assembly,
     manual: Manual,
@@ -147,7 +179,8 @@ def fit_to_manual(
     part_steps: np.ndarray,
     config: ImageFitConfig | None = None,
 ) -> ImageFit:
-    """Slide each part of a predicted assembly in the image plane onto its step's drawing.
+    """Fit each part of a predicted assembly to its step's drawing: a square turn when that
+    matches clearly better, then a slide in the image plane.
 
     Args:
         assembly: the parts (their meshes; ground-truth poses are not read).
@@ -167,38 +200,50 @@ def fit_to_manual(
     if n and (part_steps.min() < 0 or part_steps.max() >= manual.n_steps):
         raise ValueError(f"steps must be in 0..{manual.n_steps - 1}")
     style = manual_style(manual)
-    s = int(style.supersample)
-    shifts = np.zeros((n, 2))
+    shifts, turned = np.zeros((n, 2)), np.zeros(n, dtype=bool)
     before, after = np.full(n, np.nan), np.full(n, np.nan)
-    world = [assembly.world_vertices(i, poses) for i in range(n)]
     faces = [p.faces for p in assembly.parts]
-    compositors: dict[int, tuple[Compositor, np.ndarray]] = {}
+    views: dict[int, _Drawn] = {}
     for k in range(manual.n_steps):
-        parts = np.flatnonzero(part_steps == k)
+        parts = [int(i) for i in np.flatnonzero(part_steps == k)]
         view, camera = manual.views[k], manual.cameras[k]
-        fine = supersampled(camera, s)
-        if view not in compositors:
-            blank = np.zeros((camera.height, camera.width), dtype=bool)
-            compositors[view] = (Compositor(fine.height, fine.width), blank)
-        comp, drawn = compositors[view]
-        # Each part is drawn where it was predicted: the later steps see it there (a compositor
-        # cannot take a layer out again), as the pose network saw its own placement.
-        layers = part_layers([world[i] for i in parts], [faces[i] for i in parts], fine, style)
-        for i, layer in zip(parts, layers, strict=True):
-            comp.add(layer, int(i))
-        lines = downsample_lines(comp.line_mask(style), s) < INK
-        new, compositors[view] = lines & ~drawn, (comp, lines)
+        fine = supersampled(camera, int(style.supersample))
+        drawn = views.get(view) or _Drawn(Compositor(fine.height, fine.width),
+                                          np.zeros((camera.height, camera.width), dtype=bool))
         page = manual.images[k] < INK
         manual_new = page & ~(manual.images[k - 1] < INK) if k else page
-        if len(parts) != 1 or new.sum() < 10 or manual_new.sum() < 10:
+        if len(parts) != 1:
+            for i in parts:
+                drawn, _ = _with_part(drawn, assembly.world_vertices(i, poses), faces[i], i, fine, style)
+            views[view] = drawn
             continue
-        i = int(parts[0])
-        cost0, cost1, shift = best_shift(new, manual_new, cfg)
-        before[i] = after[i] = cost0
+        i = parts[0]
+        # The part is drawn (for the later steps too) as predicted, or turned, but not shifted:
+        # the drawing of a step never changes once the next one is compared.
+        best, new = _with_part(drawn, assembly.world_vertices(i, poses), faces[i], i, fine, style)
+        views[view] = best
+        if new.sum() < 10 or manual_new.sum() < 10:
+            continue
+        match = best_shift(new, manual_new, cfg)
+        before[i] = match[0]
+        if min(match[:2]) > cfg.turn_px:
+            rot = P.quat_to_matrix(poses[i, 3:])
+            for turn in P.CUBE_ROTATIONS[1:]:
+                pose = np.concatenate([poses[i, :3], P.matrix_to_quat(rot @ turn)])
+                verts = P.apply_pose(pose, assembly.parts[i].vertices)
+                candidate, turned_new = _with_part(drawn, verts, faces[i], i, fine, style)
+                if turned_new.sum() < 10:
+                    continue
+                found = best_shift(turned_new, manual_new, cfg)
+                if found[1] < min(min(match[:2]) - cfg.turn_margin_px, cfg.accept_px):
+                    match, views[view], poses[i], turned[i] = found, candidate, pose, True
+        cost0, cost1, shift = match
+        after[i] = cost0
         if cost1 < min(cfg.accept_px, cost0 - cfg.margin_px):
             ext, intr = camera.extrinsic, camera.intrinsic
-            depth = float((ext[:3, :3] @ world[i].mean(axis=0) + ext[:3, 3])[2])
+            centre = P.apply_pose(poses[i], assembly.parts[i].vertices).mean(axis=0)
+            depth = float((ext[:3, :3] @ centre + ext[:3, 3])[2])
             move_cam = np.array([shift[0] / intr[0, 0] * depth, shift[1] / intr[1, 1] * depth, 0.0])
             poses[i, :3] += ext[:3, :3].T @ move_cam
             shifts[i], after[i] = shift, cost1
-    return ImageFit(poses, shifts, before, after)
+    return ImageFit(poses, shifts, turned, before, after)

@@ -10,26 +10,10 @@ tilted 4 degrees stands on one leg), so refinement tries it too.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 from assembly_sim import pose as P
-
-
-def _cube_rotations() -> np.ndarray:
-    """``(24, 3, 3)`` the proper signed permutation matrices."""
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            m = np.zeros((3, 3))
-            m[range(3), perm] = signs
-            if np.linalg.det(m) > 0:
-                out.append(m)
-    return np.stack(out)
-
-
-CUBE_ROTATIONS = _cube_rotations()
+from assembly_sim.pose import CUBE_ROTATIONS
 
 
 def square_rotations(quats: np.ndarray, max_deg: float, reach: np.ndarray | None = None,
