@@ -43,6 +43,7 @@ from assembly_sim.manual.lines import (
 from assembly_sim.manual.manual import Manual
 
 INK = 128  # a pixel darker than this is a line
+MIN_INK = 10  # fewer new line pixels than this (a part hidden in its step) are not compared
 
 
 @dataclass(frozen=True)
@@ -222,7 +223,7 @@ def fit_to_manual(
         # the drawing of a step never changes once the next one is compared.
         best, new = _with_part(drawn, assembly.world_vertices(i, poses), faces[i], i, fine, style)
         views[view] = best
-        if new.sum() < 10 or manual_new.sum() < 10:
+        if new.sum() < MIN_INK or manual_new.sum() < MIN_INK:
             continue
         match = best_shift(new, manual_new, cfg)
         before[i] = match[0]
@@ -232,7 +233,7 @@ def fit_to_manual(
                 pose = np.concatenate([poses[i, :3], P.matrix_to_quat(rot @ turn)])
                 verts = P.apply_pose(pose, assembly.parts[i].vertices)
                 candidate, turned_new = _with_part(drawn, verts, faces[i], i, fine, style)
-                if turned_new.sum() < 10:
+                if turned_new.sum() < MIN_INK:
                     continue
                 found = best_shift(turned_new, manual_new, cfg)
                 if found[1] < min(min(match[:2]) - cfg.turn_margin_px, cfg.accept_px):
