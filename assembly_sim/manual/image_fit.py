@@ -79,6 +79,9 @@ class ImageFitConfig:
             raise ValueError("margin_px, turn_px and turn_margin_px must not be negative")
 
 
+DEFAULT_IMAGE_FIT = ImageFitConfig()
+
+
 @dataclass
 class ImageFit:
     """Result of :func:`fit_to_manual`.
@@ -122,19 +125,16 @@ def _costs(points: np.ndarray, dist_to_manual: np.ndarray, manual_points: np.nda
     return forward + backward
 
 
-DEFAULT_IMAGE_FIT = ImageFitConfig()
-
-
 def best_shift(predicted: np.ndarray, manual: np.ndarray,
                config: ImageFitConfig) -> tuple[float, float, np.ndarray]:
     """How well the line mask ``predicted`` ``(H, W)`` matches ``manual`` ``(H, W)``, unmoved and
     at its best shift: ``(cost at zero shift, best cost, best shift (du, dv))``."""
     points = np.argwhere(predicted)[:, ::-1].astype(np.float64)
     manual_points = np.argwhere(manual)[:, ::-1].astype(np.float64)
-    maps = (distance_transform_edt(~manual), manual_points, distance_transform_edt(~predicted))
+    to_manual, to_predicted = distance_transform_edt(~manual), distance_transform_edt(~predicted)
 
     def costs(shifts: np.ndarray) -> np.ndarray:
-        return _costs(points, maps[0], maps[1], maps[2], shifts, config.truncate_px)
+        return _costs(points, to_manual, manual_points, to_predicted, shifts, config.truncate_px)
 
     def grid(centre: np.ndarray, reach: int, step: int) -> np.ndarray:
         axis = np.arange(-reach, reach + 1, step, dtype=np.float64)
