@@ -107,34 +107,30 @@ class ImageFit:
         return np.any(self.shifts_px != 0, axis=1) | self.turned
 
 
-def _costs(points: np.ndarray, dist_to_manual: np.ndarray, manual_points: np.ndarray,
-           dist_to_points: np.ndarray, shifts: np.ndarray, truncate: float) -> np.ndarray:
-    """``(K,)`` match cost of the predicted line pixels ``points`` ``(M, 2)`` shifted by each of
-    ``shifts`` ``(K, 2)``: the mean truncated distance from them to the manual's lines plus that
-    from the manual's line pixels ``manual_points`` ``(L, 2)`` to them (distance maps ``(H, W)``)."""
-
-    def lookup(dist: np.ndarray, uv: np.ndarray) -> np.ndarray:
-        h, w = dist.shape
-        x, y = np.rint(uv[..., 0]).astype(np.int64), np.rint(uv[..., 1]).astype(np.int64)
-        off = (x < 0) | (x >= w) | (y < 0) | (y >= h)
-        near = dist[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)]
-        return np.where(off, truncate, np.minimum(near, truncate))
-
-    forward = lookup(dist_to_manual, points[None] + shifts[:, None]).mean(axis=1)
-    backward = lookup(dist_to_points, manual_points[None] - shifts[:, None]).mean(axis=1)
-    return forward + backward
-
-
 def best_shift(predicted: np.ndarray, manual: np.ndarray,
                config: ImageFitConfig) -> tuple[float, float, np.ndarray]:
     """How well the line mask ``predicted`` ``(H, W)`` matches ``manual`` ``(H, W)``, unmoved and
-    at its best shift: ``(cost at zero shift, best cost, best shift (du, dv))``."""
-    points = np.argwhere(predicted)[:, ::-1].astype(np.float64)
-    manual_points = np.argwhere(manual)[:, ::-1].astype(np.float64)
-    to_manual, to_predicted = distance_transform_edt(~manual), distance_transform_edt(~predicted)
+    at its best shift: ``(cost at zero shift, best cost, best shift (du, dv))``.
+
+    The cost of a shift is the mean truncated distance from the shifted predicted line pixels to
+    the manual's lines plus that from the manual's line pixels to the shifted predicted lines.
+    """
+    truncate = config.truncate_px
+    pad = config.window_px + config.coarse_px  # no shift tried reaches farther
+    # Truncated distance maps, padded with the truncation: a pixel shifted off the image costs it.
+    to_manual, to_predicted = (
+        np.pad(np.minimum(distance_transform_edt(~mask), truncate), pad, constant_values=truncate).ravel()
+        for mask in (manual, predicted))
+    width = manual.shape[1] + 2 * pad
+    ours = np.argwhere(predicted) + pad  # (M, 2) rows, columns
+    theirs = np.argwhere(manual) + pad
 
     def costs(shifts: np.ndarray) -> np.ndarray:
-        return _costs(points, to_manual, manual_points, to_predicted, shifts, config.truncate_px)
+        """``(K,)`` costs of integer shifts ``(K, 2)`` (du, dv)."""
+        offset = (shifts[:, 1] * width + shifts[:, 0]).astype(np.int64)[:, None]
+        forward = to_manual[(ours[:, 0] * width + ours[:, 1])[None] + offset].mean(axis=1)
+        backward = to_predicted[(theirs[:, 0] * width + theirs[:, 1])[None] - offset].mean(axis=1)
+        return forward + backward
 
     def grid(centre: np.ndarray, reach: int, step: int) -> np.ndarray:
         axis = np.arange(-reach, reach + 1, step, dtype=np.float64)
