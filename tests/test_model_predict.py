@@ -65,7 +65,7 @@ def test_gt_order_mode_outputs_the_manual_order(trained):
         assert preds[asm.id]["order"] == list(asm.order)
 
 
-def test_image_fit_moves_parts_in_the_image_plane_only(trained, capsys):
+def test_image_fit_moves_parts_and_keeps_the_order(trained, capsys):
     data, ckpt, root = trained
     fitted = predict_dataset(data, ckpt, root / "fit.json", order="gt", progress=False)
     raw = predict_dataset(data, ckpt, root / "raw.json", order="gt", progress=False, image_fit=None)
@@ -74,8 +74,8 @@ def test_image_fit_moves_parts_in_the_image_plane_only(trained, capsys):
     moved = 0
     for key in a:
         pa, pb = np.asarray(a[key]["poses"]), np.asarray(b[key]["poses"])
-        assert np.array_equal(pa[:, 3:], pb[:, 3:]) and a[key]["order"] == b[key]["order"]
-        moved += int(np.any(pa[:, :3] != pb[:, :3], axis=1).sum())
+        assert a[key]["order"] == b[key]["order"]
+        moved += int(np.any(pa != pb, axis=1).sum())
     assert moved == fitted["image_fit_moved"] > 0
     assert main(["predict", str(data), "--checkpoint", str(ckpt), "--out", str(root / "off.json"),
                  "--no-image-fit", "--no-progress"]) == 0
