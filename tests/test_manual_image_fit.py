@@ -98,6 +98,25 @@ def test_multi_part_steps_are_left_alone():
     assert legs and not fit.moved[legs].any() and np.isnan(fit.cost_before[legs]).all()
 
 
+def test_multi_view_manuals_are_drawn_as_the_manual_draws_them():
+    # Each step is drawn from its own camera with every earlier part: the ground truth matches
+    # every step exactly. After a change of view a step's new ink is its whole image (the
+    # manual's own diff), so a shifted part is only pulled towards its place there.
+    asm = box_table()
+    manual = render_manual(asm, views="multi", seed=2)
+    assert len(set(manual.views)) > 1
+    steps = _steps(manual.order)
+    truth = fit_to_manual(asm, manual, asm.poses, steps)
+    assert not truth.moved.any() and np.allclose(truth.cost_before, 0.0)
+    top = 0
+    poses = asm.poses.copy()
+    offset = _image_plane_offset(manual, int(steps[top]), -6.0, 4.0, asm.world_points()[top].mean(axis=0))
+    poses[top, :3] += offset
+    fit = fit_to_manual(asm, manual, poses, steps)
+    assert fit.cost_after[top] < fit.cost_before[top]
+    assert np.linalg.norm(fit.poses[top, :3] - asm.poses[top, :3]) < np.linalg.norm(offset)
+
+
 def test_best_shift_finds_a_known_shift_of_a_drawing():
     img = np.zeros((64, 64), dtype=bool)
     img[20:40, 20] = img[20:40, 39] = img[20, 20:40] = img[39, 20:40] = True

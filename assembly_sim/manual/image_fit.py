@@ -19,7 +19,8 @@ the other's, at the best image shift (:func:`best_shift`).
 
 Depth is left alone: fitting the drawing's scale too made the real products worse (PA 0.69 ->
 0.60 with the ground-truth order). Steps that add more than one part are left as they are
-(their new ink mixes the parts).
+(their new ink mixes the parts). In a multi-view manual, a step whose view differs from the step
+before has its whole image as new ink (the manual's own diff), so the fit there is weaker.
 """
 
 from __future__ import annotations
@@ -152,21 +153,13 @@ def manual_style(manual: Manual) -> LineStyle:
     return LineStyle(**fields) if fields else DEFAULT_STYLE
 
 
-@dataclass
-class _Drawn:
-    """A view's prediction drawn up to some step: its compositor and its line pixels ``(H, W)``."""
-
-    comp: Compositor
-    lines: np.ndarray
-
-
-def _with_part(drawn: _Drawn, vertices: np.ndarray, faces: np.ndarray, part: int, fine: Camera,
-               style: LineStyle) -> tuple[_Drawn, np.ndarray]:
-    """``drawn`` with one more part posed at ``vertices`` ``(V, 3)``, and that part's new ink."""
-    comp = drawn.comp.copy()
+def _with_part(comp: Compositor, vertices: np.ndarray, faces: np.ndarray, part: int, fine: Camera,
+               style: LineStyle) -> tuple[Compositor, np.ndarray]:
+    """A copy of ``comp`` with one more part posed at ``vertices`` ``(V, 3)``, and its line
+    pixels ``(H, W)`` at the output resolution."""
+    comp = comp.copy()
     comp.add(part_layers([vertices], [faces], fine, style)[0], part)
-    lines = downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
-    return _Drawn(comp, lines), lines & ~drawn.lines
+    return comp, downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
 
 
 def fit_to_manual(
@@ -200,25 +193,40 @@ def fit_to_manual(
     shifts, turned = np.zeros((n, 2)), np.zeros(n, dtype=bool)
     before, after = np.full(n, np.nan), np.full(n, np.nan)
     faces = [p.faces for p in assembly.parts]
-    views: dict[int, _Drawn] = {}
+    # Each part is drawn as predicted, or turned, but not shifted (``drawn``): a step's drawing
+    # never changes once the next step is compared. As in the manual, a view's compositor holds
+    # every part of the steps before (added when the view is next used), and a step's new ink is
+    # what its image has that the previous step's image, from whichever view, has not.
+    drawn = poses.copy()
+    views: dict[int, tuple[Compositor, int]] = {}  # per view: its compositor, the steps it holds
+    previous = np.zeros((manual.images.shape[1], manual.images.shape[2]), dtype=bool)
     for k in range(manual.n_steps):
         parts = [int(i) for i in np.flatnonzero(part_steps == k)]
         view, camera = manual.views[k], manual.cameras[k]
         fine = supersampled(camera, int(style.supersample))
-        drawn = views.get(view) or _Drawn(Compositor(fine.height, fine.width),
-                                          np.zeros((camera.height, camera.width), dtype=bool))
+        comp, done = views.get(view) or (Compositor(fine.height, fine.width), 0)
+        # A multi-view manual's view comes back: the steps drawn in other views since, in order.
+        earlier = sorted((int(i) for i in np.flatnonzero((part_steps >= done) & (part_steps < k))),
+                         key=lambda i: (part_steps[i], i))
+        if earlier:
+            layers = part_layers([assembly.world_vertices(i, drawn) for i in earlier],
+                                 [faces[i] for i in earlier], fine, style)
+            for i, layer in zip(earlier, layers, strict=True):
+                comp.add(layer, i)
         page = manual.images[k] < INK
         manual_new = page & ~(manual.images[k - 1] < INK) if k else page
         if len(parts) != 1:
             for i in parts:
-                drawn, _ = _with_part(drawn, assembly.world_vertices(i, poses), faces[i], i, fine, style)
-            views[view] = drawn
+                comp, lines = _with_part(comp, assembly.world_vertices(i, drawn), faces[i], i, fine, style)
+            if not parts:
+                lines = downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
+            views[view], previous = (comp, k + 1), lines
             continue
         i = parts[0]
-        # The part is drawn (for the later steps too) as predicted, or turned, but not shifted:
-        # the drawing of a step never changes once the next one is compared.
-        best, new = _with_part(drawn, assembly.world_vertices(i, poses), faces[i], i, fine, style)
-        views[view] = best
+        shown = previous  # the previous step's image
+        best, lines = _with_part(comp, assembly.world_vertices(i, drawn), faces[i], i, fine, style)
+        new = lines & ~shown
+        views[view], previous = (best, k + 1), lines
         if new.sum() < MIN_INK or manual_new.sum() < MIN_INK:
             continue
         match = best_shift(new, manual_new, cfg)
@@ -227,13 +235,15 @@ def fit_to_manual(
             rot = P.quat_to_matrix(poses[i, 3:])
             for turn in P.CUBE_ROTATIONS[1:]:
                 pose = np.concatenate([poses[i, :3], P.matrix_to_quat(rot @ turn)])
-                verts = P.apply_pose(pose, assembly.parts[i].vertices)
-                candidate, turned_new = _with_part(drawn, verts, faces[i], i, fine, style)
+                candidate, turned_lines = _with_part(comp, P.apply_pose(pose, assembly.parts[i].vertices),
+                                                     faces[i], i, fine, style)
+                turned_new = turned_lines & ~shown
                 if turned_new.sum() < MIN_INK:
                     continue
                 found = best_shift(turned_new, manual_new, cfg)
                 if found[1] < min(min(match[:2]) - cfg.turn_margin_px, cfg.accept_px):
-                    match, views[view], poses[i], turned[i] = found, candidate, pose, True
+                    match, poses[i], drawn[i], turned[i] = found, pose, pose, True
+                    views[view], previous = (candidate, k + 1), turned_lines
         cost0, cost1, shift = match
         after[i] = cost0
         if cost1 < min(cfg.accept_px, cost0 - cfg.margin_px):
