@@ -16,16 +16,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw
 
 from assembly_sim import atomic_io
 from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.manual import Manual, render_assembly
 from assembly_sim.manual.manual import png_bytes
 from assembly_sim.predictions_file import read_predictions
+from assembly_sim.report.plots import labelled
 
 INK = 128
-LABEL_HEIGHT = 18
 
 
 def overlay(manual_lines: np.ndarray, drawn: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
@@ -33,15 +32,6 @@ def overlay(manual_lines: np.ndarray, drawn: np.ndarray, color: tuple[int, int, 
     out = np.full((*manual_lines.shape, 3), 255, dtype=np.uint8)
     out[manual_lines] = (185, 185, 185)
     out[drawn] = color
-    return out
-
-
-def panel(image: np.ndarray, label: str) -> Image.Image:
-    """The image ``(H, W)`` or ``(H, W, 3)`` with a label above it."""
-    pic = Image.fromarray(image).convert("RGB")
-    out = Image.new("RGB", (pic.width, pic.height + LABEL_HEIGHT), "white")
-    out.paste(pic, (0, LABEL_HEIGHT))
-    ImageDraw.Draw(out).text((4, 3), label, fill="black")
     return out
 
 
@@ -63,24 +53,13 @@ def main() -> int:
         asm = ds.get(assembly_id)
         manual = Manual.load(ds.assembly_dir(assembly_id) / "manual")
         last = manual.images[-1] < INK
-        camera = manual.cameras[-1]
-        cells = [panel(manual.images[-1], f"{assembly_id}: manual")]
+        cells = [labelled(np.repeat(manual.images[-1][..., None], 3, axis=2), f"{assembly_id}: manual")]
         for name, preds, color in (("network", raw, (220, 40, 40)), ("+ image fit", fitted, (30, 90, 220))):
-            drawing, _ = render_assembly(asm, preds[assembly_id].poses, camera=camera)
-            cells.append(panel(overlay(last, drawing < INK, color), name))
-        row = Image.new("RGB", (sum(c.width for c in cells), cells[0].height), "white")
-        x = 0
-        for c in cells:
-            row.paste(c, (x, 0))
-            x += c.width
-        rows.append(row)
-    sheet = Image.new("RGB", (rows[0].width, sum(r.height for r in rows)), "white")
-    y = 0
-    for r in rows:
-        sheet.paste(r, (0, y))
-        y += r.height
+            drawing, _ = render_assembly(asm, preds[assembly_id].poses, camera=manual.cameras[-1])
+            cells.append(labelled(overlay(last, drawing < INK, color), name))
+        rows.append(np.concatenate(cells, axis=1))
     out = Path(args.out)
-    atomic_io.write_bytes(out, png_bytes(np.asarray(sheet)))
+    atomic_io.write_bytes(out, png_bytes(np.concatenate(rows, axis=0)))
     print(f"wrote {out}")
     return 0
 

@@ -153,13 +153,19 @@ def manual_style(manual: Manual) -> LineStyle:
     return LineStyle(**fields) if fields else DEFAULT_STYLE
 
 
-def _with_part(comp: Compositor, vertices: np.ndarray, faces: np.ndarray, part: int, fine: Camera,
-               style: LineStyle) -> tuple[Compositor, np.ndarray]:
-    """A copy of ``comp`` with one more part posed at ``vertices`` ``(V, 3)``, and its line
-    pixels ``(H, W)`` at the output resolution."""
-    comp = comp.copy()
-    comp.add(part_layers([vertices], [faces], fine, style)[0], part)
-    return comp, downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
+def _lines(comp: Compositor, style: LineStyle) -> np.ndarray:
+    """``(H, W)`` bool: the line pixels of ``comp`` at the output resolution."""
+    return downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
+
+
+def _add(comp: Compositor, assembly: Assembly, parts: list[int], poses: np.ndarray, fine: Camera,
+         style: LineStyle) -> None:
+    """Composite ``parts`` of ``assembly`` at ``poses`` ``(N, 7)`` into ``comp``, in that order."""
+    if parts:
+        layers = part_layers([assembly.world_vertices(i, poses) for i in parts],
+                             [assembly.parts[i].faces for i in parts], fine, style)
+        for i, layer in zip(parts, layers, strict=True):
+            comp.add(layer, i)
 
 
 def fit_to_manual(
@@ -192,7 +198,6 @@ def fit_to_manual(
     style = manual_style(manual)
     shifts, turned = np.zeros((n, 2)), np.zeros(n, dtype=bool)
     before, after = np.full(n, np.nan), np.full(n, np.nan)
-    faces = [p.faces for p in assembly.parts]
     # Each part is drawn as predicted, or turned, but not shifted (``drawn``): a step's drawing
     # never changes once the next step is compared. As in the manual, a view's compositor holds
     # every part of the steps before (added when the view is next used), and a step's new ink is
@@ -208,25 +213,19 @@ def fit_to_manual(
         # A multi-view manual's view comes back: the steps drawn in other views since, in order.
         earlier = sorted((int(i) for i in np.flatnonzero((part_steps >= done) & (part_steps < k))),
                          key=lambda i: (part_steps[i], i))
-        if earlier:
-            layers = part_layers([assembly.world_vertices(i, drawn) for i in earlier],
-                                 [faces[i] for i in earlier], fine, style)
-            for i, layer in zip(earlier, layers, strict=True):
-                comp.add(layer, i)
+        _add(comp, assembly, earlier, drawn, fine, style)
         page = manual.images[k] < INK
         manual_new = page & ~(manual.images[k - 1] < INK) if k else page
+        shown = previous  # the previous step's image
         if len(parts) != 1:
-            for i in parts:
-                comp, lines = _with_part(comp, assembly.world_vertices(i, drawn), faces[i], i, fine, style)
-            if not parts:
-                lines = downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
-            views[view], previous = (comp, k + 1), lines
+            _add(comp, assembly, parts, drawn, fine, style)
+            views[view], previous = (comp, k + 1), _lines(comp, style)
             continue
         i = parts[0]
-        shown = previous  # the previous step's image
-        best, lines = _with_part(comp, assembly.world_vertices(i, drawn), faces[i], i, fine, style)
-        new = lines & ~shown
-        views[view], previous = (best, k + 1), lines
+        base = comp.copy()  # this view before part i, for its turned candidates
+        _add(comp, assembly, [i], drawn, fine, style)
+        views[view], previous = (comp, k + 1), _lines(comp, style)
+        new = previous & ~shown
         if new.sum() < MIN_INK or manual_new.sum() < MIN_INK:
             continue
         match = best_shift(new, manual_new, cfg)
@@ -234,23 +233,26 @@ def fit_to_manual(
         if min(match[:2]) > cfg.turn_px:
             rot = P.quat_to_matrix(poses[i, 3:])
             for turn in P.CUBE_ROTATIONS[1:]:
-                pose = np.concatenate([poses[i, :3], P.matrix_to_quat(rot @ turn)])
-                candidate, turned_lines = _with_part(comp, P.apply_pose(pose, assembly.parts[i].vertices),
-                                                     faces[i], i, fine, style)
-                turned_new = turned_lines & ~shown
+                pose = poses[i].copy()
+                pose[3:] = P.matrix_to_quat(rot @ turn)
+                candidate, trial = base.copy(), drawn.copy()
+                trial[i] = pose
+                _add(candidate, assembly, [i], trial, fine, style)
+                lines = _lines(candidate, style)
+                turned_new = lines & ~shown
                 if turned_new.sum() < MIN_INK:
                     continue
                 found = best_shift(turned_new, manual_new, cfg)
                 if found[1] < min(min(match[:2]) - cfg.turn_margin_px, cfg.accept_px):
                     match, poses[i], drawn[i], turned[i] = found, pose, pose, True
-                    views[view], previous = (candidate, k + 1), turned_lines
+                    views[view], previous = (candidate, k + 1), lines
         cost0, cost1, shift = match
         after[i] = cost0
         if cost1 < min(cfg.accept_px, cost0 - cfg.margin_px):
-            ext, intr = camera.extrinsic, camera.intrinsic
-            centre = P.apply_pose(poses[i], assembly.parts[i].vertices).mean(axis=0)
-            depth = float((ext[:3, :3] @ centre + ext[:3, 3])[2])
-            move_cam = np.array([shift[0] / intr[0, 0] * depth, shift[1] / intr[1, 1] * depth, 0.0])
-            poses[i, :3] += ext[:3, :3].T @ move_cam
+            # The shift at the part's depth, in the camera frame, then in the world.
+            depth = float(camera.project(assembly.world_vertices(i, poses).mean(axis=0)[None])[1][0])
+            intr = camera.intrinsic
+            move = np.array([shift[0] / intr[0, 0] * depth, shift[1] / intr[1, 1] * depth, 0.0])
+            poses[i, :3] += camera.extrinsic[:3, :3].T @ move
             shifts[i], after[i] = shift, cost1
     return ImageFit(poses, shifts, turned, before, after)

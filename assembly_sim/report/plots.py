@@ -202,7 +202,8 @@ def _bounds(assembly: Assembly, pose_sets: list[np.ndarray]) -> tuple[np.ndarray
     return pts.min(axis=0), pts.max(axis=0)
 
 
-def _label(panel: np.ndarray, text: str) -> np.ndarray:
+def labelled(panel: np.ndarray, text: str) -> np.ndarray:
+    """``panel`` ``(H, W, 3)`` uint8 with ``text`` on a light band across its top."""
     img = Image.fromarray(panel)
     draw = ImageDraw.Draw(img)
     try:
@@ -298,7 +299,7 @@ def panels_picture(
     panels = []
     for (title, poses, bad), (lo, hi) in zip(panels_spec, frames, strict=True):
         if not _finite(poses):
-            panels.append(_label(_placeholder(size, "simulation exploded (non-finite poses)"), title))
+            panels.append(labelled(_placeholder(size, "simulation exploded (non-finite poses)"), title))
             continue
         img = None
         if renderer in ("auto", "manual"):
@@ -312,7 +313,7 @@ def panels_picture(
                     raise
         if img is None:
             img = mpl_assembly_view(assembly, poses, bad, (lo, hi), size)
-        panels.append(_label(img, title))
+        panels.append(labelled(img, title))
     gap = np.full((size, 6, 3), 255, dtype=np.uint8)
     row = np.concatenate([x for p in panels for x in (p, gap)][:-1], axis=1)
     buf = io.BytesIO()
