@@ -42,7 +42,7 @@ def test_a_part_shifted_in_the_image_plane_is_moved_back(table):
     offset = _image_plane_offset(manual, int(steps[top]), 7.0, -5.0, centre)
     poses[top, :3] += offset
     fit = fit_to_manual(asm, manual, poses, steps)
-    assert fit.moved[top] and not fit.moved[1:].any() and not fit.turned.any()
+    assert fit.moved[top] and not fit.moved[1:].any() and not (fit.turned | fit.tilted).any()
     assert np.allclose(fit.shifts_px[top], [-7.0, 5.0], atol=1.0)
     # Back to within about a pixel's footprint of the ground truth, and the part's cost fell.
     assert np.linalg.norm(fit.poses[top, :3] - asm.poses[top, :3]) < 0.2 * np.linalg.norm(offset)
@@ -50,13 +50,18 @@ def test_a_part_shifted_in_the_image_plane_is_moved_back(table):
     assert np.array_equal(fit.poses[:, 3:], poses[:, 3:])  # rotations are never changed
 
 
-def test_a_part_turned_a_quarter_turn_is_turned_back():
-    # A bench seat (a long, wide board) drawn turned a quarter turn about its thin axis is a
-    # different drawing; the turn search finds the square turn that undoes it.
+@pytest.fixture(scope="module")
+def bench():
     asm = boxes_assembly("bench", "bench", [
         [((0.06, 0.3, 0.4), (-0.5, 0.0, 0.2))], [((0.06, 0.3, 0.4), (0.5, 0.0, 0.2))],
         [((1.1, 0.35, 0.05), (0.0, 0.0, 0.425))]], ["leg", "leg", "seat"])
-    manual = render_manual(asm)
+    return asm, render_manual(asm)
+
+
+def test_a_part_turned_a_quarter_turn_is_turned_back(bench):
+    # A bench seat (a long, wide board) drawn turned a quarter turn about its thin axis is a
+    # different drawing; the turn search finds the square turn that undoes it.
+    asm, manual = bench
     poses = asm.poses.copy()
     seat = 2
     thin = int(np.argmin(np.ptp(asm.parts[seat].vertices, axis=0)))
@@ -66,6 +71,23 @@ def test_a_part_turned_a_quarter_turn_is_turned_back():
     assert fit.turned[seat] and not fit.turned[:seat].any()
     assert np.degrees(P.rotation_angle(fit.poses[seat, 3:], asm.poses[seat, 3:])) < 1e-6 or \
         assembly_metrics(asm, fit.poses)["pa"] == 1.0
+    assert fit.cost_after[seat] < fit.cost_before[seat]
+
+
+@pytest.mark.parametrize("axis,degrees", [(1, 10.0), (0, -5.0)])
+def test_a_tilted_part_is_tilted_back(bench, axis, degrees):
+    # The seat tilted about a world axis through its centre, as the network tilts parts by a
+    # few degrees: one of the tilts tried undoes it, the legs stay.
+    asm, manual = bench
+    seat = 2
+    q = P.axis_angle_to_quat(np.eye(3)[axis] * np.radians(degrees))
+    centre = asm.world_vertices(seat, asm.poses).mean(axis=0)
+    poses = asm.poses.copy()
+    poses[seat] = P.compose(np.r_[centre - P.quat_to_matrix(q) @ centre, q], asm.poses[seat])
+    fit = fit_to_manual(asm, manual, poses, _steps(manual.order))
+    assert fit.tilted[seat] and not fit.moved[:seat].any()
+    assert np.degrees(P.rotation_angle(fit.poses[seat, 3:], asm.poses[seat, 3:])) < 1e-6
+    assert np.linalg.norm(fit.poses[seat, :3] - asm.poses[seat, :3]) < 1e-3
     assert fit.cost_after[seat] < fit.cost_before[seat]
 
 
@@ -139,3 +161,5 @@ def test_bad_input_is_rejected(table):
         ImageFitConfig(accept_px=0.0)
     with pytest.raises(ValueError):
         ImageFitConfig(turn_margin_px=-1.0)
+    with pytest.raises(ValueError, match="tilt_deg"):
+        ImageFitConfig(tilt_deg=(0.0,))

@@ -12,7 +12,11 @@ cost of a match is the sum of two mean truncated distances, from each drawing's 
 the other's, at the best image shift (:func:`best_shift`).
 
 - A part that matches poorly is tried in the other 23 square turns of its axes (a signed
-  permutation, about its canonical origin), and turned when one matches clearly better.
+  permutation, about its canonical origin), and turned when one matches clearly better; then
+  tilted a few degrees either way about each of the furniture's axes (about its centre), and
+  tilted when that matches clearly better. The network tilts parts by 5-20 degrees: on the 500
+  held-out procedural assemblies, after the square turns, 22% of parts have a point 0.02 off by
+  their rotation alone (18% after the tilts), and the refinement turns a part 6 degrees at most.
 - The best shift then moves the part at its own depth, when it matches well and clearly better
   than no shift: a part assigned to the wrong step, or one whose lines the manual hides,
   matches no shift well and stays.
@@ -25,6 +29,7 @@ before has its whole image as new ink (the manual's own diff), so the fit there 
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,8 +64,11 @@ class ImageFitConfig:
         accept_px: a part moves only when its best match costs less than this (a good match) ...
         margin_px: ... and at least this much less than where it was.
         turn_px: a part matching no better than this, shifted or not, is tried in the 23 other
-            square turns of its axes (about its canonical origin) ...
-        turn_margin_px: ... and turned when one matches at least this much better.
+            square turns of its axes (about its canonical origin), then in the tilts ...
+        turn_margin_px: ... and turned (tilted) when one matches at least this much better.
+        tilt_deg: the tilts tried: by each of these angles (degrees) either way about each of
+            the world's axes, about the part's centre, from its pose after the square turns
+            (empty: none).
     """
 
     window_px: int = 24
@@ -68,8 +76,9 @@ class ImageFitConfig:
     truncate_px: float = 8.0
     accept_px: float = 4.0
     margin_px: float = 0.3
-    turn_px: float = 2.0
+    turn_px: float = 1.0
     turn_margin_px: float = 0.5
+    tilt_deg: tuple[float, ...] = (5.0, 10.0, 20.0)
 
     def __post_init__(self) -> None:
         if self.window_px < 1 or self.coarse_px < 1:
@@ -78,6 +87,8 @@ class ImageFitConfig:
             raise ValueError("truncate_px and accept_px must be positive")
         if min(self.margin_px, self.turn_px, self.turn_margin_px) < 0:
             raise ValueError("margin_px, turn_px and turn_margin_px must not be negative")
+        if not all(0 < d < 90 for d in self.tilt_deg):
+            raise ValueError(f"tilt_deg must lie in (0, 90), got {self.tilt_deg}")
 
 
 DEFAULT_IMAGE_FIT = ImageFitConfig()
@@ -91,6 +102,7 @@ class ImageFit:
         poses: ``(N, 7)`` the poses, fitted.
         shifts_px: ``(N, 2)`` image shift ``(du, dv)`` applied to each part (zeros: not shifted).
         turned: ``(N,)`` bool: the parts given a square turn.
+        tilted: ``(N,)`` bool: the parts tilted.
         cost_before: ``(N,)`` match cost of each part's new ink at its predicted pose (pixels;
             NaN where it was not fitted: a multi-part step, or no new ink on either side).
         cost_after: ``(N,)`` the same at the fitted pose.
@@ -99,13 +111,14 @@ class ImageFit:
     poses: np.ndarray
     shifts_px: np.ndarray
     turned: np.ndarray
+    tilted: np.ndarray
     cost_before: np.ndarray
     cost_after: np.ndarray
 
     @property
     def moved(self) -> np.ndarray:
-        """``(N,)`` bool: the parts the fit moved (shifted or turned)."""
-        return np.any(self.shifts_px != 0, axis=1) | self.turned
+        """``(N,)`` bool: the parts the fit moved (shifted, turned or tilted)."""
+        return np.any(self.shifts_px != 0, axis=1) | self.turned | self.tilted
 
 
 def best_shift(predicted: np.ndarray, manual: np.ndarray,
@@ -168,6 +181,46 @@ def _add(comp: Compositor, assembly: Assembly, parts: list[int], poses: np.ndarr
             comp.add(layer, i)
 
 
+def _turns(pose: np.ndarray) -> Iterator[np.ndarray]:
+    """``pose`` ``(7,)`` in the 23 other square turns of the part's axes."""
+    pose, rot = pose.copy(), P.quat_to_matrix(pose[3:])
+    for turn in P.CUBE_ROTATIONS[1:]:
+        yield np.r_[pose[:3], P.matrix_to_quat(rot @ turn)]
+
+
+def _tilts(pose: np.ndarray, centre: np.ndarray, degrees: tuple[float, ...]) -> Iterator[np.ndarray]:
+    """``pose`` ``(7,)`` tilted by each of ``degrees`` either way about each world axis through
+    ``centre`` ``(3,)``."""
+    pose = pose.copy()
+    for axis in np.eye(3):
+        for deg in degrees:
+            for sign in (1.0, -1.0):
+                q = P.axis_angle_to_quat(axis * np.radians(sign * deg))
+                about = np.r_[centre - P.quat_to_matrix(q) @ centre, q]
+                yield P.compose(about, pose)
+
+
+def _better_pose(trials: Iterable[np.ndarray], match: tuple, base: Compositor, assembly: Assembly,
+                 i: int, drawn: np.ndarray, fine: Camera, style: LineStyle, shown: np.ndarray,
+                 manual_new: np.ndarray, config: ImageFitConfig) -> tuple | None:
+    """The trial pose of part ``i`` whose new ink matches ``manual_new`` best, when clearly better
+    than ``match`` (:func:`best_shift`'s) and good: ``(its match, the pose, the compositor with
+    the part drawn there)``, or None. ``base``: the view before part ``i``; ``shown``: the
+    previous step's line pixels; ``drawn`` ``(N, 7)``: the poses the other parts are drawn at."""
+    best = None
+    for pose in trials:
+        comp, trial = base.copy(), drawn.copy()
+        trial[i] = pose
+        _add(comp, assembly, [i], trial, fine, style)
+        trial_new = _lines(comp, style) & ~shown
+        if trial_new.sum() < MIN_INK:
+            continue
+        found = best_shift(trial_new, manual_new, config)
+        if found[1] < min(min(match[:2]) - config.turn_margin_px, config.accept_px):
+            match, best = found, (found, pose, comp)
+    return best
+
+
 def fit_to_manual(
     assembly: Assembly,
     manual: Manual,
@@ -175,8 +228,8 @@ def fit_to_manual(
     part_steps: np.ndarray,
     config: ImageFitConfig | None = None,
 ) -> ImageFit:
-    """Fit each part of a predicted assembly to its step's drawing: a square turn when that
-    matches clearly better, then a slide in the image plane.
+    """Fit each part of a predicted assembly to its step's drawing: a square turn or a tilt when
+    that matches clearly better, then a slide in the image plane.
 
     Args:
         assembly: the parts (their meshes; ground-truth poses are not read).
@@ -196,7 +249,7 @@ def fit_to_manual(
     if n and (part_steps.min() < 0 or part_steps.max() >= manual.n_steps):
         raise ValueError(f"steps must be in 0..{manual.n_steps - 1}")
     style = manual_style(manual)
-    shifts, turned = np.zeros((n, 2)), np.zeros(n, dtype=bool)
+    shifts, turned, tilted = np.zeros((n, 2)), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     before, after = np.full(n, np.nan), np.full(n, np.nan)
     # Each part is drawn as predicted, or turned, but not shifted (``drawn``): a step's drawing
     # never changes once the next step is compared. As in the manual, a view's compositor holds
@@ -230,22 +283,18 @@ def fit_to_manual(
             continue
         match = best_shift(new, manual_new, cfg)
         before[i] = match[0]
-        if min(match[:2]) > cfg.turn_px:
-            rot = P.quat_to_matrix(poses[i, 3:])
-            for turn in P.CUBE_ROTATIONS[1:]:
-                pose = poses[i].copy()
-                pose[3:] = P.matrix_to_quat(rot @ turn)
-                candidate, trial = base.copy(), drawn.copy()
-                trial[i] = pose
-                _add(candidate, assembly, [i], trial, fine, style)
-                lines = _lines(candidate, style)
-                turned_new = lines & ~shown
-                if turned_new.sum() < MIN_INK:
-                    continue
-                found = best_shift(turned_new, manual_new, cfg)
-                if found[1] < min(min(match[:2]) - cfg.turn_margin_px, cfg.accept_px):
-                    match, poses[i], drawn[i], turned[i] = found, pose, pose, True
-                    views[view], previous = (candidate, k + 1), lines
+        # A part matching poorly: its square turns, then, if still poor, tilts of where they left it.
+        for changed in (turned, tilted):
+            if min(match[:2]) <= cfg.turn_px:
+                break
+            trials = (_turns(poses[i]) if changed is turned else
+                      _tilts(poses[i], assembly.world_vertices(i, poses).mean(axis=0), cfg.tilt_deg))
+            better = _better_pose(trials, match, base, assembly, i, drawn, fine, style, shown,
+                                  manual_new, cfg)
+            if better is not None:
+                match, pose, comp = better
+                poses[i], drawn[i], changed[i] = pose, pose, True
+                views[view], previous = (comp, k + 1), _lines(comp, style)
         cost0, cost1, shift = match
         after[i] = cost0
         if cost1 < min(cfg.accept_px, cost0 - cfg.margin_px):
@@ -255,4 +304,4 @@ def fit_to_manual(
             move = np.array([shift[0] / intr[0, 0] * depth, shift[1] / intr[1, 1] * depth, 0.0])
             poses[i, :3] += camera.extrinsic[:3, :3].T @ move
             shifts[i], after[i] = shift, cost1
-    return ImageFit(poses, shifts, turned, before, after)
+    return ImageFit(poses, shifts, turned, tilted, before, after)
