@@ -89,6 +89,15 @@ def static_equilibrium(
         joint_strength: joint capacity per unit contact area (Pa).
     """
     index = {p: k for k, p in enumerate(parts)}
+    rhs = np.zeros(6 * len(parts))
+    down = np.array([0.0, 0.0, -1.0])
+    for p in parts:
+        r = index[p] * 6
+        load = loads[p] * down
+        rhs[r:r + 3] = -(masses[p] * GRAVITY * down + load)
+        rhs[r + 3:r + 6] = -np.cross(load_points[p] - coms[p], load)
+    # Forces in units of the largest load, so HiGHS's absolute tolerances are relative ones.
+    scale = max(float(np.abs(rhs).max(initial=0.0)), 1e-12)
     contacts = [(i, j, c) for (i, j), c in joints.items() if i in index and j in index]
     contacts += [(i, -1, c) for i, c in ground.items() if i in index]
     # Support columns: 4 friction-pyramid generators per support point.
@@ -107,6 +116,10 @@ def static_equilibrium(
     caps = np.zeros(0)
     if jp:
         ji, jj, jx, ja = (np.concatenate(a) for a in zip(*jp, strict=True))
+        # A joint point holding less than a billionth of the largest load holds nothing; as a
+        # column it would cost the inverse of its capacity (up to 1e300) and stall HiGHS.
+        held = joint_strength * ja > 1e-9 * scale
+        ji, jj, jx, ja = ji[held], jj[held], jx[held], ja[held]
         pulls = np.tile(np.concatenate([np.eye(3), -np.eye(3)]), (len(ji), 1))  # +-x, +-y, +-z
         cols.append((np.repeat(ji, 6), np.repeat(jj, 6), np.repeat(jx, 6, axis=0), pulls))
         caps = np.repeat(joint_strength * ja, 6)
@@ -126,18 +139,9 @@ def static_equilibrium(
                 colidx += [col[keep], col[keep]]
                 vals += [d[:, axis], torque[:, axis]]
     n_var = n_support + len(caps)
-    rhs = np.zeros(6 * len(parts))
-    down = np.array([0.0, 0.0, -1.0])
-    for p in parts:
-        r = index[p] * 6
-        load = loads[p] * down
-        rhs[r:r + 3] = -(masses[p] * GRAVITY * down + load)
-        rhs[r + 3:r + 6] = -np.cross(load_points[p] - coms[p], load)
     if not n_var:  # nothing touches anything: only a weightless, unloaded world stands
         ok = not np.any(rhs)
         return StaticsResult(0.0 if ok else float("inf"), [] if ok else list(parts))
-    # Forces in units of the largest load, so HiGHS's absolute tolerances are relative ones.
-    scale = max(float(np.abs(rhs).max(initial=0.0)), 1e-12)
     a_eq = coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colidx))), shape=(6 * len(parts), n_var)
     ).tocsr()
