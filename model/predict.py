@@ -11,8 +11,8 @@ steps: the upper bound) and ``none`` (a model trained without positional guidanc
 
 With a manual to guide it (every step conditioning, and an order), each predicted pose is then
 fitted to the manual's step drawings (:func:`assembly_sim.manual.image_fit.fit_to_manual`: a part
-given a square turn, or slid in the image plane, onto the lines its step adds); ``image_fit=None``
-turns that off.
+given a square turn or a tilt, or slid in the image plane, onto the lines its step adds);
+``image_fit=None`` turns that off.
 """
 
 from __future__ import annotations

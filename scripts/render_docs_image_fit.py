@@ -20,11 +20,10 @@ import numpy as np
 from assembly_sim import atomic_io
 from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.manual import Manual, render_assembly
+from assembly_sim.manual.image_fit import INK
 from assembly_sim.manual.manual import png_bytes
 from assembly_sim.predictions_file import read_predictions
 from assembly_sim.report.plots import labelled
-
-INK = 128
 
 
 def overlay(manual_lines: np.ndarray, drawn: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:

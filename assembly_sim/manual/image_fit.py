@@ -183,7 +183,7 @@ def _add(comp: Compositor, assembly: Assembly, parts: list[int], poses: np.ndarr
 
 def _turns(pose: np.ndarray) -> Iterator[np.ndarray]:
     """``pose`` ``(7,)`` in the 23 other square turns of the part's axes."""
-    pose, rot = pose.copy(), P.quat_to_matrix(pose[3:])
+    rot = P.quat_to_matrix(pose[3:])
     for turn in P.CUBE_ROTATIONS[1:]:
         yield np.r_[pose[:3], P.matrix_to_quat(rot @ turn)]
 
@@ -191,7 +191,6 @@ def _turns(pose: np.ndarray) -> Iterator[np.ndarray]:
 def _tilts(pose: np.ndarray, centre: np.ndarray, degrees: tuple[float, ...]) -> Iterator[np.ndarray]:
     """``pose`` ``(7,)`` tilted by each of ``degrees`` either way about each world axis through
     ``centre`` ``(3,)``."""
-    pose = pose.copy()
     for axis in np.eye(3):
         for deg in degrees:
             for sign in (1.0, -1.0):
@@ -205,19 +204,21 @@ def _better_pose(trials: Iterable[np.ndarray], match: tuple, base: Compositor, a
                  manual_new: np.ndarray, config: ImageFitConfig) -> tuple | None:
     """The trial pose of part ``i`` whose new ink matches ``manual_new`` best, when clearly better
     than ``match`` (:func:`best_shift`'s) and good: ``(its match, the pose, the compositor with
-    the part drawn there)``, or None. ``base``: the view before part ``i``; ``shown``: the
-    previous step's line pixels; ``drawn`` ``(N, 7)``: the poses the other parts are drawn at."""
+    the part drawn there, its line pixels)``, or None. ``base``: the view before part ``i``;
+    ``shown``: the previous step's line pixels; ``drawn`` ``(N, 7)``: the poses the other parts
+    are drawn at."""
     best = None
     for pose in trials:
         comp, trial = base.copy(), drawn.copy()
         trial[i] = pose
         _add(comp, assembly, [i], trial, fine, style)
-        trial_new = _lines(comp, style) & ~shown
+        lines = _lines(comp, style)
+        trial_new = lines & ~shown
         if trial_new.sum() < MIN_INK:
             continue
         found = best_shift(trial_new, manual_new, config)
         if found[1] < min(min(match[:2]) - config.turn_margin_px, config.accept_px):
-            match, best = found, (found, pose, comp)
+            match, best = found, (found, pose, comp, lines)
     return best
 
 
@@ -251,7 +252,7 @@ def fit_to_manual(
     style = manual_style(manual)
     shifts, turned, tilted = np.zeros((n, 2)), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     before, after = np.full(n, np.nan), np.full(n, np.nan)
-    # Each part is drawn as predicted, or turned, but not shifted (``drawn``): a step's drawing
+    # Each part is drawn as predicted, or turned or tilted, but not shifted (``drawn``): a step's drawing
     # never changes once the next step is compared. As in the manual, a view's compositor holds
     # every part of the steps before (added when the view is next used), and a step's new ink is
     # what its image has that the previous step's image, from whichever view, has not.
@@ -275,7 +276,7 @@ def fit_to_manual(
             views[view], previous = (comp, k + 1), _lines(comp, style)
             continue
         i = parts[0]
-        base = comp.copy()  # this view before part i, for its turned candidates
+        base = comp.copy()  # this view before part i, for its turned and tilted trials
         _add(comp, assembly, [i], drawn, fine, style)
         views[view], previous = (comp, k + 1), _lines(comp, style)
         new = previous & ~shown
@@ -292,9 +293,9 @@ def fit_to_manual(
             better = _better_pose(trials, match, base, assembly, i, drawn, fine, style, shown,
                                   manual_new, cfg)
             if better is not None:
-                match, pose, comp = better
+                match, pose, comp, previous = better
                 poses[i], drawn[i], changed[i] = pose, pose, True
-                views[view], previous = (comp, k + 1), _lines(comp, style)
+                views[view] = (comp, k + 1)
         cost0, cost1, shift = match
         after[i] = cost0
         if cost1 < min(cfg.accept_px, cost0 - cfg.margin_px):
