@@ -221,6 +221,15 @@ def test_pa_and_sr_are_never_worse_on_a_fixed_set():
     assert plausible_after > plausible_before
 
 
+def test_more_rounds_never_rank_worse():
+    """The rounds go on from where the last stopped: each candidate of fewer rounds is one of
+    more rounds too, so the kept refinement ranks no worse."""
+    for asm, poses in _noisy_procedural():
+        one = refine_poses(asm, poses, asm.order, RefineConfig(rounds=1))
+        three = refine_poses(asm, poses, asm.order, RefineConfig(rounds=3))
+        assert candidate_rank(three.after) >= candidate_rank(one.after), asm.id
+
+
 def test_refinement_is_deterministic():
     asm, poses = _noisy_procedural()[0]
     first = refine_poses(asm, poses, asm.order)
@@ -246,3 +255,5 @@ def test_bad_input_is_refused():
         refine_poses(asm, asm.poses[:1], [0])
     with pytest.raises(ValueError, match="clearance"):
         RefineConfig(hold=0.01)
+    with pytest.raises(ValueError, match="rounds"):
+        RefineConfig(rounds=0)

@@ -19,7 +19,10 @@ How:
    overlaps that pass left, as constraints;
 4. the judge (static check: interpenetration, contacts, jointed stability; judged alone, its
    joint allowance applies) rates the prediction and both candidates, the Gauss-Newton poses
-   and the projected ones (the program can open a contact the first pass held);
+   and the projected ones (the program can open a contact the first pass held); steps 2 and 3
+   run again from the projected poses, ``RefineConfig.rounds`` times in all, until a candidate
+   is plausible and clear (the later rounds' candidates count only then: they move the parts
+   farther);
 5. when neither is plausible and clear, steps 2 to 4 run again from the prediction with its
    rotations squared: each within ``RefineConfig.square_deg`` of a rotation square to the
    assembly's axes starts from that one, and the bounds hold it near it (the furniture prior
@@ -237,28 +240,43 @@ def refine_surfaces(
 def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.ndarray,
                 order: list[int], cfg: RefineConfig, judge: Judge) -> tuple[list, int]:
     """The refinements of poses ``start`` ``(N, 7)`` (also the anchors), judged: the
-    Gauss-Newton poses, and those the depenetration program makes of them (it takes out what the
-    Gauss-Newton pass left, but can open a contact it held). Each as ``(poses, rank, verdict)``
+    Gauss-Newton poses and those the depenetration program makes of them (it takes out what
+    the Gauss-Newton pass left, but can open a contact it held), the two in turn
+    ``RefineConfig.rounds`` times (a contact the program opened is closed again), until one is
+    plausible and clear; when none is, the first round's. Each as ``(poses, rank, verdict)``
     (:func:`candidate_rank`), with the Gauss-Newton iterations run."""
     n = len(surfaces)
-    current, anchors, iterations = start.copy(), start, 0
+    current, anchors, iterations, out = start.copy(), start, 0, []
     grounded = _grounded(surfaces, current, cfg.capture)
     if cfg.settle:
         for k, i in enumerate(order):
             res = solve(work, current, anchors, cfg, grounded, list(order[:k + 1]), [i], cfg.iterations)
             current, iterations = res.poses, iterations + res.iterations
-    if cfg.joint_iterations:
-        res = solve(work, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
-                    cfg.joint_iterations)
-        current, iterations = res.poses, iterations + res.iterations
-    found = [current]
-    if cfg.projection_iterations:
-        found.append(project(work, current, anchors, _grounded(surfaces, current, cfg.capture), cfg))
-    out = []
-    for poses in found:
+
+    def judged(poses: np.ndarray) -> bool:
         verdict = judge.judge_parts(surfaces, poses)
         out.append((poses, candidate_rank(verdict), verdict))
-    return out, iterations
+        return all(verdict_rank(verdict))
+
+    first = 0
+    for _ in range(cfg.rounds):
+        if cfg.joint_iterations:
+            res = solve(work, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
+                        cfg.joint_iterations)
+            current, iterations = res.poses, iterations + res.iterations
+            if judged(current):
+                return out, iterations
+        if cfg.projection_iterations:
+            current = project(work, current, anchors, _grounded(surfaces, current, cfg.capture), cfg)
+            if judged(current):
+                return out, iterations
+        first = first or len(out)
+    if not out:  # nothing ran: the start itself
+        judged(current)
+    # The later rounds count only when they end plausible and clear: they move the parts
+    # farther, and an assembly still overlapping after them loses geometry for nothing (a
+    # storage unit predicted 0.009 too small throughout lost SR so).
+    return out[:max(first, 1)], iterations
 
 
 def refine_poses(
