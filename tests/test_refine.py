@@ -222,8 +222,8 @@ def test_pa_and_sr_are_never_worse_on_a_fixed_set():
 
 
 def test_more_rounds_never_rank_worse():
-    """The rounds go on from where the last stopped: each candidate of fewer rounds is one of
-    more rounds too, so the kept refinement ranks no worse."""
+    """The rounds go on from where the last stopped, and the first round's candidates stand
+    unless a later one is plausible and clear: the kept refinement ranks no worse."""
     for asm, poses in _noisy_procedural():
         one = refine_poses(asm, poses, asm.order, RefineConfig(rounds=1))
         three = refine_poses(asm, poses, asm.order, RefineConfig(rounds=3))
