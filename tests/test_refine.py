@@ -7,6 +7,8 @@ contact within 0.005. The ground truth is used only to measure, never by the ref
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -207,12 +209,18 @@ def _noisy_procedural() -> list[tuple]:
     return out
 
 
+@functools.cache
+def _refined_fixed_set(rounds: int) -> tuple:
+    """The refinements of :func:`_noisy_procedural` (shared by the tests that read them)."""
+    cfg = RefineConfig(rounds=rounds)
+    return tuple(refine_poses(asm, poses, asm.order, cfg) for asm, poses in _noisy_procedural())
+
+
 def test_pa_and_sr_are_never_worse_on_a_fixed_set():
     """Noisy ground truth (sigma 0.01) of a few procedural assemblies: the ground truth only
     measures the result."""
     plausible_before = plausible_after = 0
-    for asm, poses in _noisy_procedural():
-        r = refine_poses(asm, poses, asm.order)
+    for (asm, poses), r in zip(_noisy_procedural(), _refined_fixed_set(RefineConfig().rounds), strict=True):
         before, after = assembly_metrics(asm, poses), assembly_metrics(asm, r.poses)
         assert after["pa"] >= before["pa"] and after["sr"] >= before["sr"], asm.id
         assert after["scd"] <= 1.25 * before["scd"] + 1e-6, asm.id
@@ -224,10 +232,10 @@ def test_pa_and_sr_are_never_worse_on_a_fixed_set():
 def test_more_rounds_never_rank_worse():
     """The rounds go on from where the last stopped, and the first round's candidates stand
     unless a later one is plausible and clear: the kept refinement ranks no worse."""
-    for asm, poses in _noisy_procedural():
-        one = refine_poses(asm, poses, asm.order, RefineConfig(rounds=1))
-        three = refine_poses(asm, poses, asm.order, RefineConfig(rounds=3))
-        assert candidate_rank(three.after) >= candidate_rank(one.after), asm.id
+    assert RefineConfig().rounds > 1
+    for (asm, _), one, more in zip(_noisy_procedural(), _refined_fixed_set(1),
+                                   _refined_fixed_set(RefineConfig().rounds), strict=True):
+        assert candidate_rank(more.after) >= candidate_rank(one.after), asm.id
 
 
 def test_refinement_is_deterministic():
