@@ -258,8 +258,8 @@ def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.
         out.append((poses, candidate_rank(verdict), verdict))
         return all(verdict_rank(verdict))
 
-    first = 0
-    for _ in range(cfg.rounds):
+    first_round = 1
+    for k in range(cfg.rounds):
         if cfg.joint_iterations:
             res = solve(work, current, anchors, cfg, grounded, list(range(n)), list(range(n)),
                         cfg.joint_iterations)
@@ -270,13 +270,14 @@ def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.
             current = project(work, current, anchors, _grounded(surfaces, current, cfg.capture), cfg)
             if judged(current):
                 return out, iterations
-        first = first or len(out)
-    if not out:  # nothing ran: the start itself
+        if k == 0:
+            first_round = max(len(out), 1)
+    if not out:  # no pass ran: the start itself
         judged(current)
     # The later rounds count only when they end plausible and clear: they move the parts
     # farther, and an assembly still overlapping after them loses geometry for nothing (a
     # storage unit predicted 0.009 too small throughout lost SR so).
-    return out[:max(first, 1)], iterations
+    return out[:first_round], iterations
 
 
 def refine_poses(
