@@ -15,7 +15,8 @@ Loads on each part: its weight (density 600 kg/m^3, g = 9.81, at its centre of m
 upward-facing free surfaces in proportion to their area (a person on a seat, books on a
 shelf), each part taking its share at the centroid of its upward surface.
 
-The linear program (``scipy.optimize.linprog``, HiGHS dual simplex) looks for contact forces
+The linear program (``scipy.optimize.linprog``, HiGHS dual simplex; HiGHS' interior point
+method where the simplex stalls, see :func:`_solve`) looks for contact forces
 that put every part in force and torque equilibrium with every joint within its capacity
 (variable bounds, so the program stays small: 6 equations a part), using the joints as little
 as it can (the sum of each pull over its capacity). The assembly is jointed-stable when such
@@ -35,6 +36,8 @@ from scipy.sparse import coo_matrix
 
 from assembly_sim.physics.config import GRAVITY
 from assembly_sim.physics.surface_query import ContactPatch
+
+SIMPLEX_SECONDS = 2.0  # a program the dual simplex has not settled by then has stalled (most take < 0.1 s)
 
 
 @dataclass
@@ -62,6 +65,19 @@ def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t1 = np.cross(n, helper)
     t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
     return t1, np.cross(n, t1)
+
+
+def _solve(cost: np.ndarray, a_eq, b_eq: np.ndarray, bounds: np.ndarray):
+    """``linprog``: the dual simplex (exact vertex solutions, fast on these programs), or, when
+    it stops without an answer (numerical trouble, or ``SIMPLEX_SECONDS`` run out), the interior
+    point method. On a few nearly infeasible programs the simplex cycles: one of a refined desk
+    (17 parts, 4204 columns) ran 324 s into "numerical difficulties", which the interior point
+    method calls infeasible in 0.1 s."""
+    res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs-ds",
+                  options={"time_limit": SIMPLEX_SECONDS})
+    if res.status in (0, 2):  # optimal, or infeasible
+        return res
+    return linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs-ipm")
 
 
 def static_equilibrium(
@@ -153,7 +169,7 @@ def static_equilibrium(
     if len(caps):
         bounds[n_support:, 1] = caps / scale
         cost[n_support:] = scale / np.maximum(caps, 1e-300)
-    res = linprog(cost, A_eq=a_eq, b_eq=rhs / scale, bounds=bounds, method="highs-ds")
+    res = _solve(cost, a_eq, rhs / scale, bounds)
     if res.status == 0:
         used = res.x[n_support:] * scale / np.maximum(caps, 1e-300)
         pull = used.reshape(-1, 6)
