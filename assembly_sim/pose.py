@@ -122,6 +122,17 @@ def rotation_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.clip(d, -1.0, 1.0))
 
 
+def interpolate(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
+    """The pose ``fraction`` of the way from pose ``a`` to pose ``b`` ``(7,)``: the translation
+    linearly, the rotation along the shorter arc (slerp)."""
+    qa, qb = normalize_quat(a[3:]), normalize_quat(b[3:])
+    if qa @ qb < 0:
+        qb = -qb
+    turn = quat_to_axis_angle(quat_multiply(qb, quat_conjugate(qa)))
+    q = quat_multiply(axis_angle_to_quat(fraction * turn), qa)
+    return np.concatenate([a[:3] + fraction * (b[:3] - a[:3]), normalize_quat(q)])
+
+
 def random_quat(rng: np.random.Generator, size: int | tuple[int, ...] = ()) -> np.ndarray:
     """Uniformly random rotations (Shoemake's method). Returns ``(*size, 4)`` wxyz."""
     size = (size,) if isinstance(size, int) else tuple(size)

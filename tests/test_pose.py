@@ -32,6 +32,17 @@ def test_axis_angle_round_trip(rng):
     assert_close(P.axis_angle_to_quat(np.zeros(3)), [1, 0, 0, 0])
 
 
+def test_interpolate_goes_the_shorter_way_in_proportion(rng):
+    a = np.concatenate([rng.normal(size=3), P.random_quat(rng)])
+    b = np.concatenate([rng.normal(size=3), -P.random_quat(rng)])
+    whole = float(P.rotation_angle(a[3:], b[3:]))
+    for f in (0.0, 0.25, 0.5, 1.0):
+        m = P.interpolate(a, b, f)
+        assert_close(m[:3], a[:3] + f * (b[:3] - a[:3]), atol=1e-12)
+        assert float(P.rotation_angle(m[3:], a[3:])) == pytest.approx(f * whole, abs=1e-9)
+        assert float(P.rotation_angle(m[3:], b[3:])) == pytest.approx((1 - f) * whole, abs=1e-9)
+
+
 def test_apply_compose_inverse(rng):
     a = np.concatenate([rng.normal(size=(10, 3)), P.random_quat(rng, 10)], axis=1)
     b = np.concatenate([rng.normal(size=(10, 3)), P.random_quat(rng, 10)], axis=1)

@@ -20,7 +20,7 @@ from assembly_sim.physics.config import PhysicsConfig
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine import RefineConfig, refine_poses
-from assembly_sim.refine.refinement import candidate_rank, farthest_move, keep_refinement, thinned
+from assembly_sim.refine.refinement import candidate_rank, farthest_move, keep_refinement, relax, thinned
 from assembly_sim.refine.solver import reach
 from tests.common import box_table, boxes_assembly
 
@@ -198,6 +198,24 @@ def test_the_farthest_move_counts_the_turn_at_the_farthest_point():
     far = max(0.01, reach(surfaces[1]) * np.radians(2.0))
     assert farthest_move(reaches, moved, poses) == pytest.approx(far, rel=1e-6)
     assert farthest_move(reaches, poses, poses) == 0.0
+
+
+def test_relax_puts_back_the_moves_the_verdict_does_not_need():
+    asm = _block_and_cube()
+    surfaces, judge = assembly_surfaces(asm), Judge(STATIC)
+    reaches = np.array([reach(s) for s in surfaces])
+    prediction = asm.poses.copy()
+    prediction[1, 0] += 0.03  # the cube 3 cm aside on the block: plausible and clear
+    refined = asm.poses.copy()  # a refinement that moved it back to the middle for nothing
+    poses, verdict = relax(surfaces, refined, prediction, judge.judge_parts(surfaces, refined),
+                           judge, reaches, 1e-3)
+    assert np.allclose(poses, prediction) and verdict.plausible and not verdict.interpenetrating_pairs
+    sunk = _moved(asm.poses, 1, -0.02)  # the prediction overlaps: the refinement took it out
+    lifted = asm.poses.copy()
+    poses, verdict = relax(surfaces, lifted, sunk, judge.judge_parts(surfaces, lifted), judge, reaches, 1e-3)
+    assert not verdict.interpenetrating_pairs and verdict.plausible
+    assert poses[1, 2] - sunk[1, 2] >= 0.015 - 1e-9  # a quarter of the way back at most: still clear
+    assert np.array_equal(poses[0], lifted[0])
 
 
 def _noisy_procedural() -> list[tuple]:

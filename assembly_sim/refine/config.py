@@ -81,6 +81,12 @@ class RefineConfig:
         close_price: what the program pays per unit of gap it leaves between faces facing each
             other within ``capture``, per sample, against 1 per unit of a part's move (taking a
             part out of another costs 1000, letting a face contact open 20).
+        relax_move: a part the kept refinement moved farther than this (its surface, at most)
+            is put back towards its prediction, all the way, half-way or a quarter of the way,
+            the first that the judge rates no worse (:func:`~assembly_sim.refine.refinement.
+            relax`): the moves a plausible assembly does not need cost geometry (on every 5th
+            of the 500 held-out procedural predictions SCD rose 14% with refinement, 7% with
+            relaxing; plausible unchanged; 0: not relaxed).
         sample_spacing: the refinement measures each part at about one surface sample per
             this squared of area (the judge's own samples, thinned; the judge's spacing is
             0.008): fewer samples, faster refinement. The verdicts use every sample.
@@ -115,6 +121,7 @@ class RefineConfig:
     projection_iterations: int = 6
     keep: float = 0.004
     close_price: float = 0.1
+    relax_move: float = 0.003
     sample_spacing: float = 0.016
     physics: PhysicsConfig = field(default_factory=_static_judge)
 
@@ -127,8 +134,8 @@ class RefineConfig:
                 raise ValueError(f"{name} must be positive, got {value}")
         if not self.clearance < self.keep < min(self.physics.contact_distance, self.capture):
             raise ValueError("expected clearance < keep < the contact distance and the capture distance")
-        if self.clear_move < 0:
-            raise ValueError(f"clear_move must not be negative, got {self.clear_move}")
+        if self.clear_move < 0 or self.relax_move < 0:
+            raise ValueError("clear_move and relax_move must not be negative")
         if not 0 <= self.square_deg < 45:
             raise ValueError(f"square_deg must be in [0, 45), got {self.square_deg}")
         if self.projection_iterations < 0 or self.close_price < 0:

@@ -31,8 +31,9 @@ How:
 The best candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least
 from the prediction) is kept when it rates better than the prediction and is plausible, or
 clear of interpenetration after a small move (:func:`keep_refinement`), so the refinement
-never returns poses the judge rates worse, nor moves parts far for nothing. A prediction
-already plausible and clear of interpenetration is left as it is.
+never returns poses the judge rates worse, nor moves parts far for nothing. The parts it
+moved are then put back towards their predictions as far as the judge allows
+(:func:`relax`). A prediction already plausible and clear of interpenetration is left as it is.
 
 The result is deterministic: the same inputs give the same poses, bit for bit.
 """
@@ -225,16 +226,48 @@ def refine_surfaces(
             more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
             candidates, iterations = candidates + more, iterations + extra
     current, _, after = max(candidates, key=lambda c: (c[1], -_spread(surfaces, c[0], prediction)))
+    refined = keep_refinement(before, after, farthest_move(reaches, current, prediction), cfg.clear_move)
+    if refined and cfg.relax_move > 0:
+        current, after = relax(surfaces, current, prediction, after, judge, reaches, cfg.relax_move)
     current = current.copy()
     current[:, 2] += lowered
     candidate = after
-    refined = keep_refinement(before, after, farthest_move(reaches, current, raw), cfg.clear_move)
     if not refined:
         current, after = raw, before
     translation = np.linalg.norm(current[:, :3] - raw[:, :3], axis=1)
     rotation = np.degrees(P.rotation_angle(current[:, 3:], raw[:, 3:]))
     return Refinement(current, before, after, translation, rotation, refined, iterations,
                       time.perf_counter() - start, candidate)
+
+
+RELAX_FRACTIONS = (1.0, 0.5, 0.25)  # of the way back to the prediction, tried in turn
+
+
+def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray, verdict: Verdict,
+          judge: Judge, reaches: np.ndarray, least: float) -> tuple[np.ndarray, Verdict]:
+    """Refined ``poses`` ``(N, 7)`` judged ``verdict``, each part moved farther than ``least``
+    from ``prediction`` ``(N, 7)`` (its surface, at most; ``reaches`` ``(N,)`` as in
+    :func:`farthest_move`) put back towards it, farthest first, by the first of
+    ``RELAX_FRACTIONS`` the judge rates no worse (:func:`candidate_rank`). Returns the poses
+    and their verdict.
+
+    The passes move every part that any term pulls on, and the contact terms pull on faces that
+    need no contact (a shelf near a divider it does not rest on): a move the verdict does not
+    need costs geometry for nothing."""
+    rank = candidate_rank(verdict)
+    turn = P.rotation_angle(poses[:, 3:], prediction[:, 3:])
+    move = np.linalg.norm(poses[:, :3] - prediction[:, :3], axis=1) + reaches * turn
+    for i in np.argsort(-move, kind="stable"):
+        if move[i] <= least:
+            break
+        for fraction in RELAX_FRACTIONS:
+            trial = poses.copy()
+            trial[i] = P.interpolate(poses[i], prediction[i], fraction)
+            v = judge.judge_parts(surfaces, trial)
+            if candidate_rank(v) >= rank:
+                poses, verdict = trial, v
+                break
+    return poses, verdict
 
 
 def _candidates(surfaces: list[PartSurface], work: list[PartSurface], start: np.ndarray,
