@@ -208,11 +208,12 @@ def test_relax_puts_back_the_moves_the_verdict_does_not_need():
     prediction[1, 0] += 0.03  # the cube 3 cm aside on the block: plausible and clear
     refined = asm.poses.copy()  # a refinement that moved it back to the middle for nothing
     poses, verdict = relax(surfaces, refined, prediction, judge.judge_parts(surfaces, refined),
-                           judge, reaches, 1e-3)
+                           judge, reaches, RefineConfig(relax_move=1e-3))
     assert np.allclose(poses, prediction) and verdict.plausible and not verdict.interpenetrating_pairs
     sunk = _moved(asm.poses, 1, -0.02)  # the prediction overlaps: the refinement took it out
     lifted = asm.poses.copy()
-    poses, verdict = relax(surfaces, lifted, sunk, judge.judge_parts(surfaces, lifted), judge, reaches, 1e-3)
+    poses, verdict = relax(surfaces, lifted, sunk, judge.judge_parts(surfaces, lifted), judge, reaches,
+                           RefineConfig(relax_move=1e-3))
     assert not verdict.interpenetrating_pairs and verdict.plausible
     assert poses[1, 2] - sunk[1, 2] >= 0.015 - 1e-9  # a quarter of the way back at most: still clear
     assert np.array_equal(poses[0], lifted[0])

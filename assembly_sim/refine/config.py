@@ -83,10 +83,11 @@ class RefineConfig:
             part out of another costs 1000, letting a face contact open 20).
         relax_move: a part the kept refinement moved farther than this (its surface, at most)
             is put back towards its prediction, all the way, half-way or a quarter of the way,
-            the first that the judge rates no worse (:func:`~assembly_sim.refine.refinement.
-            relax`): the moves a plausible assembly does not need cost geometry (on every 5th
-            of the 500 held-out procedural predictions SCD rose 14% with refinement, 7% with
-            relaxing; plausible unchanged; 0: not relaxed).
+            the first that the judge rates no worse with no overlap deeper
+            (:func:`~assembly_sim.refine.refinement.relax`): the moves a plausible assembly
+            does not need cost geometry (on every 5th of the 500 held-out procedural
+            predictions refinement raised SCD 14% unrelaxed, 12% relaxed, with plausible
+            unchanged; 0: not relaxed).
         sample_spacing: the refinement measures each part at about one surface sample per
             this squared of area (the judge's own samples, thinned; the judge's spacing is
             0.008): fewer samples, faster refinement. The verdicts use every sample.

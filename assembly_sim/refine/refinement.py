@@ -228,7 +228,7 @@ def refine_surfaces(
     current, _, after = max(candidates, key=lambda c: (c[1], -_spread(surfaces, c[0], prediction)))
     refined = keep_refinement(before, after, farthest_move(reaches, current, prediction), cfg.clear_move)
     if refined and cfg.relax_move > 0:
-        current, after = relax(surfaces, current, prediction, after, judge, reaches, cfg.relax_move)
+        current, after = relax(surfaces, current, prediction, after, judge, reaches, cfg)
     current = current.copy()
     current[:, 2] += lowered
     candidate = after
@@ -244,27 +244,31 @@ RELAX_FRACTIONS = (1.0, 0.5, 0.25)  # of the way back to the prediction, tried i
 
 
 def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray, verdict: Verdict,
-          judge: Judge, reaches: np.ndarray, least: float) -> tuple[np.ndarray, Verdict]:
-    """Refined ``poses`` ``(N, 7)`` judged ``verdict``, each part moved farther than ``least``
-    from ``prediction`` ``(N, 7)`` (its surface, at most; ``reaches`` ``(N,)`` as in
-    :func:`farthest_move`) put back towards it, farthest first, by the first of
-    ``RELAX_FRACTIONS`` the judge rates no worse (:func:`candidate_rank`). Returns the poses
-    and their verdict.
+          judge: Judge, reaches: np.ndarray, cfg: RefineConfig) -> tuple[np.ndarray, Verdict]:
+    """Refined ``poses`` ``(N, 7)`` judged ``verdict``, each part moved farther than
+    ``cfg.relax_move`` from ``prediction`` ``(N, 7)`` (its surface, at most; ``reaches``
+    ``(N,)`` as in :func:`farthest_move`) put back towards it, farthest first, by the first of
+    ``RELAX_FRACTIONS`` that the judge rates no worse (:func:`candidate_rank`) with no overlap
+    deeper by more than ``cfg.depth_tolerance``. Returns the poses and their verdict.
 
     The passes move every part that any term pulls on, and the contact terms pull on faces that
     need no contact (a shelf near a divider it does not rest on): a move the verdict does not
-    need costs geometry for nothing."""
+    need costs geometry for nothing. An overlap the judge forgives as a joint is no reason to
+    move back into it: the ground truth may not have that joint.
+    """
     rank = candidate_rank(verdict)
     turn = P.rotation_angle(poses[:, 3:], prediction[:, 3:])
     move = np.linalg.norm(poses[:, :3] - prediction[:, :3], axis=1) + reaches * turn
     for i in np.argsort(-move, kind="stable"):
-        if move[i] <= least:
+        if move[i] <= cfg.relax_move:
             break
+        depth = {(a, b): d for a, b, d, _ in verdict.overlaps}
         for fraction in RELAX_FRACTIONS:
             trial = poses.copy()
             trial[i] = P.interpolate(poses[i], prediction[i], fraction)
             v = judge.judge_parts(surfaces, trial)
-            if candidate_rank(v) >= rank:
+            deeper = any(d > depth.get((a, b), 0.0) + cfg.depth_tolerance for a, b, d, _ in v.overlaps)
+            if candidate_rank(v) >= rank and not deeper:
                 poses, verdict = trial, v
                 break
     return poses, verdict
