@@ -145,9 +145,14 @@ def farthest_move(reaches: np.ndarray, poses: np.ndarray, anchors: np.ndarray) -
     """The farthest any part's surface moved from ``anchors`` to ``poses`` ``(N, 7)``: its
     translation plus its turn at its farthest point, ``reaches`` ``(N,)`` from its centre (an
     upper bound)."""
+    return float(np.max(part_moves(reaches, poses, anchors), initial=0.0))
+
+
+def part_moves(reaches: np.ndarray, poses: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+    """``(N,)`` how far each part's surface moved from ``anchors`` to ``poses`` (see
+    :func:`farthest_move`)."""
     dt = np.linalg.norm(poses[:, :3] - anchors[:, :3], axis=1)
-    turn = P.rotation_angle(poses[:, 3:], anchors[:, 3:])
-    return float(np.max(dt + reaches * turn, initial=0.0))
+    return dt + reaches * P.rotation_angle(poses[:, 3:], anchors[:, 3:])
 
 
 def thinned(surface: PartSurface, spacing: float) -> PartSurface:
@@ -257,8 +262,7 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
     move back into it: the ground truth may not have that joint.
     """
     rank = candidate_rank(verdict)
-    turn = P.rotation_angle(poses[:, 3:], prediction[:, 3:])
-    move = np.linalg.norm(poses[:, :3] - prediction[:, :3], axis=1) + reaches * turn
+    move = part_moves(reaches, poses, prediction)
     for i in np.argsort(-move, kind="stable"):
         if move[i] <= cfg.relax_move:
             break
