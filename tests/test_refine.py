@@ -20,7 +20,7 @@ from assembly_sim.physics.config import PhysicsConfig
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine import RefineConfig, refine_poses
-from assembly_sim.refine.refinement import candidate_rank, farthest_move, keep_refinement, relax, thinned
+from assembly_sim.refine.refinement import candidate_rank, keep_refinement, part_moves, relax, thinned
 from assembly_sim.refine.solver import reach
 from tests.common import box_table, boxes_assembly
 
@@ -177,27 +177,24 @@ def test_candidates_rank_plausible_and_clear_first_then_the_fewer_overlaps():
     assert keep_refinement(two, joint) and not keep_refinement(joint, two) and not keep_refinement(clear, bad)
 
 
-def test_a_refinement_that_only_takes_the_overlaps_out_is_kept_when_it_moved_little():
+def test_a_refinement_that_only_takes_the_overlaps_out_is_kept():
     overlapping = Verdict(plausible=False, interpenetrating_pairs=[[0, 1]])
     clear = Verdict(plausible=False)  # e.g. still not connected
-    assert keep_refinement(overlapping, clear, moved=0.01, clear_move=0.02)
-    assert not keep_refinement(overlapping, clear, moved=0.03, clear_move=0.02)
-    assert not keep_refinement(overlapping, clear, moved=0.0, clear_move=0.0)
-    assert not keep_refinement(clear, clear, moved=0.0, clear_move=0.02)  # no better: left as it is
-    assert not keep_refinement(overlapping, Verdict(plausible=False, interpenetrating_pairs=[[0, 2]]),
-                               moved=0.0, clear_move=0.02)
+    assert keep_refinement(overlapping, clear)
+    assert not keep_refinement(clear, clear)  # no better: left as it is
+    assert not keep_refinement(overlapping, Verdict(plausible=False, interpenetrating_pairs=[[0, 2]]))
 
 
-def test_the_farthest_move_counts_the_turn_at_the_farthest_point():
+def test_a_part_move_counts_the_turn_at_the_farthest_point():
     surfaces = assembly_surfaces(box_table())
     poses = np.tile(P.IDENTITY_POSE, (len(surfaces), 1))
     moved = poses.copy()
     moved[0, :3] += [0.01, 0.0, 0.0]
     moved[1, 3:] = P.axis_angle_to_quat(np.radians([0.0, 0.0, 2.0]))
     reaches = np.array([reach(s) for s in surfaces])
-    far = max(0.01, reach(surfaces[1]) * np.radians(2.0))
-    assert farthest_move(reaches, moved, poses) == pytest.approx(far, rel=1e-6)
-    assert farthest_move(reaches, poses, poses) == 0.0
+    moves = part_moves(reaches, moved, poses)
+    assert moves[0] == pytest.approx(0.01) and moves[1] == pytest.approx(reach(surfaces[1]) * np.radians(2.0))
+    np.testing.assert_array_equal(part_moves(reaches, poses, poses), 0.0)
 
 
 def test_relax_puts_back_the_moves_the_verdict_does_not_need():
@@ -217,6 +214,20 @@ def test_relax_puts_back_the_moves_the_verdict_does_not_need():
     assert not verdict.interpenetrating_pairs and verdict.plausible
     assert poses[1, 2] - sunk[1, 2] >= 0.015 - 1e-9  # a quarter of the way back at most: still clear
     assert np.array_equal(poses[0], lifted[0])
+
+
+def test_relax_puts_back_a_turn_the_verdict_does_not_need_when_the_slide_is_needed():
+    asm = _block_and_cube()
+    surfaces, judge = assembly_surfaces(asm), Judge(STATIC)
+    reaches = np.array([reach(s) for s in surfaces])
+    prediction = _moved(asm.poses, 1, -0.02)  # sunk into the block and turned 10 degrees about z
+    prediction[1, 3:] = P.quat_multiply(P.axis_angle_to_quat(np.radians([0.0, 0.0, 10.0])), asm.poses[1, 3:])
+    lifted = asm.poses.copy()  # a refinement that took it out and squared it
+    poses, verdict = relax(surfaces, lifted, prediction, judge.judge_parts(surfaces, lifted), judge, reaches,
+                           RefineConfig(relax_move=1e-3))
+    assert verdict.plausible and not verdict.interpenetrating_pairs
+    np.testing.assert_array_equal(poses[1, :3], lifted[1, :3])  # the slide stays
+    assert P.rotation_angle(poses[1:2, 3:], prediction[1:2, 3:])[0] < 1e-6  # the turn went back
 
 
 def _noisy_procedural() -> list[tuple]:

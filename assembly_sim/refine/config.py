@@ -43,10 +43,6 @@ class RefineConfig:
             turned a quarter turn the wrong way: squared, its far edge moves 0.064 and its
             chamfer distance to the ground truth can grow (one held-out storage unit lost SR
             so); at 0.04 the real products' squared refinements lose 0.04 plausible.
-        clear_move: a refinement that cannot make the assembly plausible is still kept when it
-            takes out every interpenetration and moves no part's surface farther than this (a
-            depenetration; on the 500 held-out assemblies new interpenetration 0.31 -> 0.27
-            at 0.02, SCD unchanged; 0: only plausible refinements are kept).
         parallel_deg: faces within this angle of each other are parallel (the judge's 20 degrees).
         penetration_weight: weight of a sample inside another part, per unit of sample area,
             against ``contact_weight`` for a near-contact sample.
@@ -83,11 +79,13 @@ class RefineConfig:
             part out of another costs 1000, letting a face contact open 20).
         relax_move: a part the kept refinement moved farther than this (its surface, at most)
             is put back towards its prediction, all the way, half-way or a quarter of the way,
-            the first that the judge rates no worse with no overlap deeper
-            (:func:`~assembly_sim.refine.refinement.relax`): the moves a plausible assembly
-            does not need cost geometry (on every 5th of the 500 held-out procedural
-            predictions refinement raised SCD 14% unrelaxed, 12% relaxed, with plausible
-            unchanged; 0: not relaxed).
+            else its rotation alone all or half the way, the first that the judge rates no
+            worse with no overlap deeper (:func:`~assembly_sim.refine.refinement.relax`): the
+            moves the verdict does not need cost geometry (on every 5th of the 500 held-out
+            procedural predictions refinement raised SCD 14% unrelaxed, 12% relaxed, with
+            plausible unchanged; 0: not relaxed). Relaxed, any refinement that takes every
+            overlap out is kept, plausible or not: keeping only those that moved no part 0.02
+            or more gave new interpenetration 0.18 there (0.10 kept all), SCD 0.220 (0.222).
         sample_spacing: the refinement measures each part at about one surface sample per
             this squared of area (the judge's own samples, thinned; the judge's spacing is
             0.008): fewer samples, faster refinement. The verdicts use every sample.
@@ -103,7 +101,6 @@ class RefineConfig:
     floor_capture: float = 0.02
     square_deg: float = 15.0
     square_move: float = 0.06
-    clear_move: float = 0.02
     parallel_deg: float = 20.0
     penetration_weight: float = 20.0
     contact_weight: float = 1.0
@@ -135,8 +132,8 @@ class RefineConfig:
                 raise ValueError(f"{name} must be positive, got {value}")
         if not self.clearance < self.keep < min(self.physics.contact_distance, self.capture):
             raise ValueError("expected clearance < keep < the contact distance and the capture distance")
-        if self.clear_move < 0 or self.relax_move < 0:
-            raise ValueError("clear_move and relax_move must not be negative")
+        if self.relax_move < 0:
+            raise ValueError(f"relax_move must not be negative, got {self.relax_move}")
         if not 0 <= self.square_deg < 45:
             raise ValueError(f"square_deg must be in [0, 45), got {self.square_deg}")
         if self.projection_iterations < 0 or self.close_price < 0:

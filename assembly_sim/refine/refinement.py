@@ -29,11 +29,11 @@ How:
    of :mod:`~assembly_sim.refine.alignment`: a frame tilted a few degrees stands on one leg).
 
 The best candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least
-from the prediction) is kept when it rates better than the prediction and is plausible, or
-clear of interpenetration after a small move (:func:`keep_refinement`), so the refinement
-never returns poses the judge rates worse, nor moves parts far for nothing. The parts it
-moved are then put back towards their predictions as far as the judge allows
-(:func:`relax`). A prediction already plausible and clear of interpenetration is left as it is.
+from the prediction) is kept when it rates better than the prediction and is plausible or
+clear of interpenetration (:func:`keep_refinement`), so the refinement never returns poses the
+judge rates worse. The parts it moved are then put back towards their predictions as far as
+the judge allows (:func:`relax`): a refinement moves no part farther than the verdict needs. A
+prediction already plausible and clear of interpenetration is left as it is.
 
 The result is deterministic: the same inputs give the same poses, bit for bit.
 """
@@ -128,29 +128,20 @@ def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray)
     return float(np.sum(np.array([s.area for s in surfaces]) * (dt2 + (r * turn) ** 2)))
 
 
-def keep_refinement(before: Verdict, after: Verdict, moved: float = np.inf,
-                    clear_move: float = 0.0) -> bool:
+def keep_refinement(before: Verdict, after: Verdict) -> bool:
     """Whether refined poses judged ``after`` replace a prediction judged ``before``: when they
-    rank better (:func:`candidate_rank`) and are plausible, or else are clear of
-    interpenetration with no part moved as far as ``clear_move`` (``moved``: the farthest a
-    surface point moved). A refinement that cannot make the assembly plausible moves parts
-    away from the prediction at a risk to its geometry; one that only takes the overlaps out
-    with a small move is a depenetration."""
+    rank better (:func:`candidate_rank`) and are plausible or clear of interpenetration (a
+    depenetration: an assembly that cannot be made to stand can still be made possible).
+    What such a refinement moved for nothing, :func:`relax` puts back."""
     if not candidate_rank(after) > candidate_rank(before):
         return False
-    return bool(after.plausible) or (not after.interpenetrating_pairs and moved < clear_move)
-
-
-def farthest_move(reaches: np.ndarray, poses: np.ndarray, anchors: np.ndarray) -> float:
-    """The farthest any part's surface moved from ``anchors`` to ``poses`` ``(N, 7)``: its
-    translation plus its turn at its farthest point, ``reaches`` ``(N,)`` from its centre (an
-    upper bound)."""
-    return float(np.max(part_moves(reaches, poses, anchors), initial=0.0))
+    return bool(after.plausible) or not after.interpenetrating_pairs
 
 
 def part_moves(reaches: np.ndarray, poses: np.ndarray, anchors: np.ndarray) -> np.ndarray:
-    """``(N,)`` how far each part's surface moved from ``anchors`` to ``poses`` (see
-    :func:`farthest_move`)."""
+    """``(N,)`` how far each part's surface moved from ``anchors`` to ``poses`` ``(N, 7)`` at
+    most: its translation plus its turn at its farthest point, ``reaches`` ``(N,)`` from its
+    centre."""
     dt = np.linalg.norm(poses[:, :3] - anchors[:, :3], axis=1)
     return dt + reaches * P.rotation_angle(poses[:, 3:], anchors[:, 3:])
 
@@ -231,7 +222,7 @@ def refine_surfaces(
             more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
             candidates, iterations = candidates + more, iterations + extra
     current, _, after = max(candidates, key=lambda c: (c[1], -_spread(surfaces, c[0], prediction)))
-    refined = keep_refinement(before, after, farthest_move(reaches, current, prediction), cfg.clear_move)
+    refined = keep_refinement(before, after)
     if refined and cfg.relax_move > 0:
         current, after = relax(surfaces, current, prediction, after, judge, reaches, cfg)
     current = current.copy()
@@ -245,16 +236,19 @@ def refine_surfaces(
                       time.perf_counter() - start, candidate)
 
 
-RELAX_FRACTIONS = (1.0, 0.5, 0.25)  # of the way back to the prediction, tried in turn
+# Of the way back to the prediction, tried in turn: the whole pose, then the rotation alone (a
+# board turned to lie flat on its support slid there too; the slide may be needed, the turn not).
+RELAX_TRIES = ((1.0, False), (0.5, False), (0.25, False), (1.0, True), (0.5, True))
 
 
 def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray, verdict: Verdict,
           judge: Judge, reaches: np.ndarray, cfg: RefineConfig) -> tuple[np.ndarray, Verdict]:
     """Refined ``poses`` ``(N, 7)`` judged ``verdict``, each part moved farther than
     ``cfg.relax_move`` from ``prediction`` ``(N, 7)`` (its surface, at most; ``reaches``
-    ``(N,)`` as in :func:`farthest_move`) put back towards it, farthest first, by the first of
-    ``RELAX_FRACTIONS`` that the judge rates no worse (:func:`candidate_rank`) with no overlap
-    deeper by more than ``cfg.depth_tolerance``. Returns the poses and their verdict.
+    ``(N,)`` as in :func:`part_moves`) put back towards it, farthest first, by the first of
+    ``RELAX_TRIES`` (a fraction of the way, of the whole pose or of the rotation alone) that
+    the judge rates no worse (:func:`candidate_rank`) with no overlap deeper by more than
+    ``cfg.depth_tolerance``. Returns the poses and their verdict.
 
     The passes move every part that any term pulls on, and the contact terms pull on faces that
     need no contact (a shelf near a divider it does not rest on): a move the verdict does not
@@ -267,9 +261,11 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
         if move[i] <= cfg.relax_move:
             break
         depth = {(a, b): d for a, b, d, _ in verdict.overlaps}
-        for fraction in RELAX_FRACTIONS:
+        for fraction, turn_only in RELAX_TRIES:
             trial = poses.copy()
             trial[i] = P.interpolate(poses[i], prediction[i], fraction)
+            if turn_only:
+                trial[i, :3] = poses[i, :3]
             v = judge.judge_parts(surfaces, trial)
             deeper = any(d > depth.get((a, b), 0.0) + cfg.depth_tolerance for a, b, d, _ in v.overlaps)
             if candidate_rank(v) >= rank and not deeper:
