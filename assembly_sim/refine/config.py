@@ -68,8 +68,9 @@ class RefineConfig:
         rounds: the Gauss-Newton pass and the depenetration program run in turn at most this
             many times, until the judge calls the poses plausible and clear (the program can
             open a contact that the next pass closes); the later rounds count only when they
-            get there. On every 5th of the 500 held-out procedural predictions, plausible 0.74
-            at 1 round, 0.80 at 3; on the real products with ``noisy:0.01``, 0.58 -> 0.62.
+            get there. On the 500 held-out procedural predictions, plausible 0.746 at 1
+            round (before relaxing), 0.788 at 3, 0.800 at 5; on the real products with
+            ``noisy:0.01``, 0.58, 0.62 and 0.65.
         projection_iterations: iterations of the depenetration program after the joint pass
             (:mod:`~assembly_sim.refine.projection`; 0: none).
         keep: the program keeps a face contact within this distance (inside the judge's contact
@@ -115,7 +116,7 @@ class RefineConfig:
     stage_factor: float = 4.0
     depth_tolerance: float = 0.0005
     step: float = 0.01
-    rounds: int = 3
+    rounds: int = 5
     projection_iterations: int = 6
     keep: float = 0.004
     close_price: float = 0.1
