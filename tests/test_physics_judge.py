@@ -166,3 +166,21 @@ def test_verdict_is_deterministic(judge):
     asm = procedural.generate("storage", 3)
     a, b = judge(asm).record(), judge(asm).record()
     assert a == b
+
+
+def test_a_screen_stops_the_judge_before_the_statics_or_changes_nothing(judge, monkeypatch):
+    meshes = [SEAT, _box(0.2, 0.2, 0.2)]
+    surfaces = [part_surface(m.vertices, m.faces) for m in meshes]
+    overlapping = np.stack([pose((0, 0, 0.2)), pose((0, 0, 0.48))])  # 2 cm into the seat
+    config = PhysicsConfig(modes=("jointed",))
+    full = Judge(config).judge_parts(surfaces, overlapping)
+    seen = []
+    passed = Judge(config).judge_parts(surfaces, overlapping, screen=lambda v: seen.append(v) or True)
+    assert passed.record() == full.record() and seen[0].interpenetrating_pairs == [[0, 1]]
+
+    def no_statics(*args):
+        raise AssertionError("the statics ran after the screen said no")
+
+    stopped = Judge(config)
+    monkeypatch.setattr(stopped, "_statics", no_statics)
+    assert stopped.judge_parts(surfaces, overlapping, screen=lambda v: not v.interpenetrating_pairs) is None

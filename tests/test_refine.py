@@ -209,9 +209,12 @@ def test_relax_puts_back_the_moves_the_verdict_does_not_need():
     assert np.allclose(poses, prediction) and verdict.plausible and not verdict.interpenetrating_pairs
     sunk = _moved(asm.poses, 1, -0.02)  # the prediction overlaps: the refinement took it out
     lifted = asm.poses.copy()
-    poses, verdict = relax(surfaces, lifted, sunk, judge.judge_parts(surfaces, lifted), judge, reaches,
+    lifted_verdict, statics, weighed = judge.judge_parts(surfaces, lifted), judge._statics, []
+    judge._statics = lambda *args: weighed.append(args) or statics(*args)
+    poses, verdict = relax(surfaces, lifted, sunk, lifted_verdict, judge, reaches,
                            RefineConfig(relax_move=1e-3))
     assert not verdict.interpenetrating_pairs and verdict.plausible
+    assert len(weighed) <= 1  # all and half the way back overlap: ruled out before the statics
     assert poses[1, 2] - sunk[1, 2] >= 0.015 - 1e-9  # a quarter of the way back at most: still clear
     assert np.array_equal(poses[0], lifted[0])
 

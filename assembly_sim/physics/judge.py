@@ -26,6 +26,7 @@ The surfaces come from the parts' own meshes (memoised per process), the hulls f
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -123,7 +124,8 @@ class Judge:
         reference: Verdict | None = None,
         indices: list[int] | None = None,
         own_reference: bool = False,
-    ) -> Verdict:
+        screen: Callable[[Verdict], bool] | None = None,
+    ) -> Verdict | None:
         """The verdict on the parts ``indices`` (default all) given by their surfaces and hulls.
 
         Args:
@@ -133,6 +135,10 @@ class Judge:
             reference: verdict on the ground truth (same part indices).
             indices: the parts present (an env's placed parts); others are ignored.
             own_reference: these are the ground-truth poses: no overlap is new.
+            screen: asked after the overlaps and the contact graph (steps 1 to 4), before the
+                stability checks, whether the verdict is still wanted; when it answers False
+                the judge stops there and returns None (a caller rejecting poses on their
+                overlaps need not pay for the statics).
         """
         cfg = self.config
         n = len(surfaces)
@@ -150,6 +156,8 @@ class Judge:
         v = Verdict(lowered_by=float(lowest), start_poses=lowered.tolist())
         self._interpenetration(v, query, reference, own_reference)
         self._contacts(v, query)
+        if screen is not None and not screen(v):
+            return None
         self._statics(v, surfaces, lowered, query, idx)
         if self.simulates:
             if hulls is None:

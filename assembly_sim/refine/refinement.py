@@ -118,6 +118,15 @@ def candidate_rank(v: Verdict) -> tuple:
     return (*verdict_rank(v), -len(v.interpenetrating_pairs))
 
 
+def rank_before_statics(v: Verdict) -> tuple:
+    """The best :func:`candidate_rank` that a verdict judged up to its contact graph (a
+    ``Judge.judge_parts`` screen) can end with: the stability checks can only take plausible
+    away."""
+    may = not v.new_interpenetrating_pairs and v.connected and v.rooted
+    clear = not v.interpenetrating_pairs
+    return (may and clear, may, clear, -len(v.interpenetrating_pairs))
+
+
 def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray) -> float:
     """How far ``poses`` moved the parts' surfaces from ``anchors``: the area-weighted sum of
     each part's squared translation plus its rotation at its RMS radius squared (what SCD
@@ -248,7 +257,8 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
     ``(N,)`` as in :func:`part_moves`) put back towards it, farthest first, by the first of
     ``RELAX_TRIES`` (a fraction of the way, of the whole pose or of the rotation alone) that
     the judge rates no worse (:func:`candidate_rank`) with no overlap deeper by more than
-    ``cfg.depth_tolerance``. Returns the poses and their verdict.
+    ``cfg.depth_tolerance``; a trial its overlaps rule out is not weighed by the statics.
+    Returns the poses and their verdict.
 
     The passes move every part that any term pulls on, and the contact terms pull on faces that
     need no contact (a shelf near a divider it does not rest on): a move the verdict does not
@@ -261,14 +271,18 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
         if move[i] <= cfg.relax_move:
             break
         depth = {(a, b): d for a, b, d, _ in verdict.overlaps}
+
+        def worth_statics(v: Verdict, depth: dict = depth) -> bool:
+            deeper = any(d > depth.get((a, b), 0.0) + cfg.depth_tolerance for a, b, d, _ in v.overlaps)
+            return not deeper and rank_before_statics(v) >= rank
+
         for fraction, turn_only in RELAX_TRIES:
             trial = poses.copy()
             trial[i] = P.interpolate(poses[i], prediction[i], fraction)
             if turn_only:
                 trial[i, :3] = poses[i, :3]
-            v = judge.judge_parts(surfaces, trial)
-            deeper = any(d > depth.get((a, b), 0.0) + cfg.depth_tolerance for a, b, d, _ in v.overlaps)
-            if candidate_rank(v) >= rank and not deeper:
+            v = judge.judge_parts(surfaces, trial, screen=worth_statics)
+            if v is not None and candidate_rank(v) >= rank:
                 poses, verdict = trial, v
                 break
     return poses, verdict
