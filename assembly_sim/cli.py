@@ -414,7 +414,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--count", type=int, default=4, help="assemblies per category (default 4)")
     p.add_argument("--seed", type=int, default=None, help="first seed (default: the held-out demo seeds)")
     p.add_argument("--checkpoint", default=None, help="Manual-PA checkpoint (default: the shipped one)")
-    p.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores, at most 4)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=_cmd_demo)
 

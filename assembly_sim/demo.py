@@ -11,6 +11,7 @@ CLI, the composition root, hands it ``model.predict.predict_dataset`` with the s
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -67,7 +68,7 @@ def run_demo(
     predict: Predictor,
     count: int = 4,
     seed: int = DEMO_SEED,
-    workers: int = 1,
+    workers: int | None = None,
     settle_seconds: float = 2.0,
     progress: bool = True,
 ) -> dict[str, Any]:
@@ -76,7 +77,7 @@ def run_demo(
     Args:
         predict: ``(dataset_dir, predictions_path) -> info`` writing the predictions file.
         count: assemblies per category.
-        workers: evaluation worker processes.
+        workers: refinement and evaluation worker processes (default: the cores, at most 4).
     """
     from assembly_sim.commands.render import render_dataset
     from assembly_sim.datasets.generation import generate_dataset
@@ -89,6 +90,7 @@ def run_demo(
     from assembly_sim.physics.config import PhysicsConfig
     from assembly_sim.report.html import write_report
 
+    workers = workers or min(os.cpu_count() or 1, 4)
     out = Path(out)
     data, predictions, evaluation = out / "data", out / "predictions.json", out / "evaluation"
     refined, refined_evaluation = out / "refined.json", out / "evaluation_refined"

@@ -641,12 +641,12 @@ def test_demo_rerun_resumes_an_interrupted_evaluation(tmp_path, monkeypatch):
     monkeypatch.setattr(html, "write_report", lambda *a, **k: Path(a[0]) / "report.html")
     out = tmp_path / "demo"
     with pytest.raises(KeyboardInterrupt):
-        demo.run_demo(out, predict, count=1, seed=3, progress=False)
+        demo.run_demo(out, predict, count=1, seed=3, workers=1, progress=False)
     first = (out / "evaluation" / "results.jsonl").read_text()
     assert first.count("\n") == 1
     calls.clear()
     interrupt[0] = False
-    result = demo.run_demo(out, predict, count=1, seed=3, progress=False)
+    result = demo.run_demo(out, predict, count=1, seed=3, workers=1, progress=False)
     n = len(procedural.CATEGORIES)  # one assembly per category
     # Only those left of the predictions' evaluation, then the refined predictions' (all of them).
     assert result["summary"]["n_evaluated"] == n and len(calls) == 2 * (n - 1) + 2 * n
@@ -664,7 +664,8 @@ def test_demo_goes_on_past_a_failed_assembly_and_says_so_in_its_status(tmp_path,
         return Verdict(**P_RECORD)
 
     monkeypatch.setattr(pipeline, "run_evaluation", lambda *a, **k: real(*a, judge=judge, **k))
-    rc, lines, stdout = run_out(capsys, "demo", "--count", "1", "--out", tmp_path / "demo", "--no-progress")
+    rc, lines, stdout = run_out(capsys, "demo", "--count", "1", "--out", tmp_path / "demo", "--workers", "1",
+                                "--no-progress")
     assert rc == 1 and any("simulated judge failure" in line for line in lines)
     assert "1 assemblies failed" in lines[-1] and "report:" in stdout
     results = (tmp_path / "demo" / "evaluation" / "results.jsonl").read_text().splitlines()
