@@ -23,7 +23,8 @@ as it can (the sum of each pull over its capacity). The assembly is jointed-stab
 forces exist; the largest fraction of a joint point's capacity they use is reported as the
 **joint utilisation** (infinite when no forces balance the loads: a part with nothing to rest
 on, an assembly that tips over its footprint, a joint that would need more than its capacity).
-It is deterministic and takes a few milliseconds.
+It is deterministic. The judge's jointed check (loads and this program) took 22 ms on average
+over 20 procedural test assemblies of 3 to 19 parts, 40 to 60 ms for a 17-part desk.
 """
 
 from __future__ import annotations
