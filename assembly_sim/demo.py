@@ -90,7 +90,8 @@ def run_demo(
     from assembly_sim.physics.config import PhysicsConfig
     from assembly_sim.report.html import write_report
 
-    workers = workers or min(os.cpu_count() or 1, 4)
+    if workers is None:
+        workers = min(os.cpu_count() or 1, 4)
     out = Path(out)
     data, predictions, evaluation = out / "data", out / "predictions.json", out / "evaluation"
     refined, refined_evaluation = out / "refined.json", out / "evaluation_refined"

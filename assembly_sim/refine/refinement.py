@@ -122,9 +122,8 @@ def rank_before_statics(v: Verdict) -> tuple:
     """The best :func:`candidate_rank` that a verdict judged up to its contact graph (a
     ``Judge.judge_parts`` screen) can end with: the stability checks can only take plausible
     away."""
-    may = not v.new_interpenetrating_pairs and v.connected and v.rooted
-    clear = not v.interpenetrating_pairs
-    return (may and clear, may, clear, -len(v.interpenetrating_pairs))
+    may = bool(not v.new_interpenetrating_pairs and v.connected and v.rooted)
+    return candidate_rank(dataclasses.replace(v, plausible=may))
 
 
 def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray) -> float:
