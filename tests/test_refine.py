@@ -219,6 +219,23 @@ def test_relax_puts_back_the_moves_the_verdict_does_not_need():
     assert np.array_equal(poses[0], lifted[0])
 
 
+def test_relax_goes_over_the_parts_again_when_one_put_back_makes_room():
+    block, cube = ((0.6, 0.5, 0.4), (0, 0, 0.2)), (0.15, 0.15, 0.15)
+    asm = boxes_assembly("block_two_cubes", "storage", [[block], [(cube, (-0.08, 0, 0.475))],
+                                                        [(cube, (0.08, 0, 0.475))]], ["block", "a", "b"])
+    surfaces, judge = assembly_surfaces(asm), Judge(STATIC)
+    reaches = np.array([reach(s) for s in surfaces])
+    prediction = asm.poses.copy()
+    prediction[1:, 0] += [0.035, 0.03]  # both cubes slid the same way: plausible and clear
+    refined = asm.poses.copy()  # a refinement that slid them back for nothing
+    verdict = judge.judge_parts(surfaces, refined)
+    once, _ = relax(surfaces, refined, prediction, verdict, judge, reaches,
+                    RefineConfig(relax_move=1e-3, relax_passes=1))
+    assert not np.allclose(once[1], prediction[1])  # cube b, not yet back, stood in a's way
+    poses, verdict = relax(surfaces, refined, prediction, verdict, judge, reaches, RefineConfig(relax_move=1e-3))
+    assert np.allclose(poses, prediction) and verdict.plausible and not verdict.interpenetrating_pairs
+
+
 def test_relax_puts_back_a_turn_the_verdict_does_not_need_when_the_slide_is_needed():
     asm = _block_and_cube()
     surfaces, judge = assembly_surfaces(asm), Judge(STATIC)

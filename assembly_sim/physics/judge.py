@@ -37,7 +37,7 @@ from assembly_sim.physics.contact import components
 from assembly_sim.physics.shape import DENSITY, Hull, part_shapes
 from assembly_sim.physics.statics import static_equilibrium
 from assembly_sim.physics.surface import PartSurface, part_surface
-from assembly_sim.physics.surface_query import PARALLEL_COS, SurfaceQuery, surface_query
+from assembly_sim.physics.surface_query import PARALLEL_COS, PairCache, SurfaceQuery, surface_query
 from assembly_sim.physics.verdict import Verdict
 
 if TYPE_CHECKING:
@@ -125,6 +125,7 @@ class Judge:
         indices: list[int] | None = None,
         own_reference: bool = False,
         screen: Callable[[Verdict], bool] | None = None,
+        cache: PairCache | None = None,
     ) -> Verdict | None:
         """The verdict on the parts ``indices`` (default all) given by their surfaces and hulls.
 
@@ -139,6 +140,9 @@ class Judge:
                 stability checks, whether the verdict is still wanted; when it answers False
                 the judge stops there and returns None (a caller rejecting poses on their
                 overlaps need not pay for the statics).
+            cache: pairs measured by earlier verdicts on the same ``surfaces``
+                (:class:`~assembly_sim.physics.surface_query.PairCache`): a caller trying one
+                part at several poses measures the other parts' pairs once.
         """
         cfg = self.config
         n = len(surfaces)
@@ -152,7 +156,7 @@ class Judge:
         lowest = min(float((surfaces[i].vertices @ P.quat_to_matrix(poses[i, 3:])[2]).min() + poses[i, 2])
                      for i in idx)
         lowered[:, 2] -= lowest
-        query = surface_query(surfaces, lowered, idx, cfg.contact_distance, cfg.ground_distance)
+        query = surface_query(surfaces, lowered, idx, cfg.contact_distance, cfg.ground_distance, cache=cache)
         v = Verdict(lowered_by=float(lowest), start_poses=lowered.tolist())
         self._interpenetration(v, query, reference, own_reference)
         self._contacts(v, query)

@@ -103,6 +103,16 @@ class SurfaceQuery:
     lowest_z: np.ndarray | None = None
 
 
+@dataclass
+class PairCache:
+    """Pair geometries measured before, for queries of one list of surfaces that move few parts
+    at a time (a part tried at several poses): a pair whose two poses are unchanged, bit for
+    bit, is not measured again. Per pair: the bytes of its two poses and settings, and its
+    geometry (None when apart)."""
+
+    entries: dict[tuple[int, int], tuple[bytes, PairGeometry | None]] = field(default_factory=dict)
+
+
 def _spread(points: np.ndarray, k: int) -> np.ndarray:
     """Indices of ``k`` points spread over ``points`` ``(n, 3)`` (farthest-point selection)."""
     n = len(points)
@@ -348,6 +358,7 @@ def surface_query(
     contact_distance: float = 0.005,
     ground_distance: float = 0.005,
     with_volume: bool = True,
+    cache: PairCache | None = None,
 ) -> SurfaceQuery:
     """Every pair geometry and floor contact of the posed parts ``indices`` (default all).
 
@@ -357,6 +368,8 @@ def surface_query(
         contact_distance: surfaces closer than this are in contact.
         ground_distance: samples lower than this touch the floor.
         with_volume: also measure overlap volumes (the refinement's inner loop skips them).
+        cache: pairs measured by earlier queries of the same ``surfaces`` (read and extended):
+            the same geometries, measured once.
     """
     poses = np.asarray(poses, dtype=np.float64)
     idx = sorted(int(i) for i in (range(len(surfaces)) if indices is None else indices))
@@ -369,5 +382,14 @@ def surface_query(
             result.ground[i] = patch
     frames = {i: _frame(poses[i]) for i in idx}
     pairs = candidate_pairs(surfaces, poses, idx, contact_distance)
-    result.pairs = _pairs_geometry(surfaces, frames, pairs, contact_distance, with_volume)
+    if cache is None:
+        result.pairs = _pairs_geometry(surfaces, frames, pairs, contact_distance, with_volume)
+        return result
+    settings = np.array([contact_distance, with_volume], dtype=np.float64).tobytes()
+    keys = {(i, j): poses[i].tobytes() + poses[j].tobytes() + settings for i, j in pairs}
+    todo = [pair for pair in pairs if cache.entries.get(pair, (None,))[0] != keys[pair]]
+    fresh = _pairs_geometry(surfaces, frames, todo, contact_distance, with_volume)
+    for pair in todo:
+        cache.entries[pair] = (keys[pair], fresh.get(pair))
+    result.pairs = {pair: cache.entries[pair][1] for pair in pairs if cache.entries[pair][1] is not None}
     return result

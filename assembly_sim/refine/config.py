@@ -121,6 +121,7 @@ class RefineConfig:
     keep: float = 0.004
     close_price: float = 0.1
     relax_move: float = 0.003
+    relax_passes: int = 6
     sample_spacing: float = 0.016
     physics: PhysicsConfig = field(default_factory=_static_judge)
 
@@ -135,6 +136,8 @@ class RefineConfig:
             raise ValueError("expected clearance < keep < the contact distance and the capture distance")
         if self.relax_move < 0:
             raise ValueError(f"relax_move must not be negative, got {self.relax_move}")
+        if self.relax_passes < 1:
+            raise ValueError(f"relax_passes must be at least 1, got {self.relax_passes}")
         if not 0 <= self.square_deg < 45:
             raise ValueError(f"square_deg must be in [0, 45), got {self.square_deg}")
         if self.projection_iterations < 0 or self.close_price < 0:

@@ -50,6 +50,7 @@ import numpy as np
 from assembly_sim import pose as P
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.surface import PartSurface
+from assembly_sim.physics.surface_query import PairCache
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine.alignment import square_rotations
 from assembly_sim.refine.config import RefineConfig
@@ -246,7 +247,7 @@ def refine_surfaces(
 
 # Of the way back to the prediction, tried in turn: the whole pose, then the rotation alone (a
 # board turned to lie flat on its support slid there too; the slide may be needed, the turn not).
-RELAX_TRIES = ((1.0, False), (0.5, False), (0.25, False), (1.0, True), (0.5, True))
+RELAX_TRIES = ((1.0, False), (0.5, False), (0.25, False), (0.125, False), (1.0, True), (0.5, True))
 
 
 def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray, verdict: Verdict,
@@ -256,8 +257,10 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
     ``(N,)`` as in :func:`part_moves`) put back towards it, farthest first, by the first of
     ``RELAX_TRIES`` (a fraction of the way, of the whole pose or of the rotation alone) that
     the judge rates no worse (:func:`candidate_rank`) with no overlap deeper by more than
-    ``cfg.depth_tolerance``; a trial its overlaps rule out is not weighed by the statics.
-    Returns the poses and their verdict.
+    ``cfg.depth_tolerance`` than ``verdict`` has it; a trial its overlaps rule out is not
+    weighed by the statics. The parts are gone over again while a pass puts one back, at most
+    ``cfg.relax_passes`` times (a part put back can make room for another). Returns the poses
+    and their verdict.
 
     The passes move every part that any term pulls on, and the contact terms pull on faces that
     need no contact (a shelf near a divider it does not rest on): a move the verdict does not
@@ -265,25 +268,32 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
     move back into it: the ground truth may not have that joint.
     """
     rank = candidate_rank(verdict)
-    move = part_moves(reaches, poses, prediction)
-    for i in np.argsort(-move, kind="stable"):
-        if move[i] <= cfg.relax_move:
-            break
+    cache = PairCache()  # a trial moves one part: the other pairs are measured once
+    for _ in range(cfg.relax_passes):
         depth = {(a, b): d for a, b, d, _ in verdict.overlaps}
 
         def worth_statics(v: Verdict, depth: dict = depth) -> bool:
             deeper = any(d > depth.get((a, b), 0.0) + cfg.depth_tolerance for a, b, d, _ in v.overlaps)
             return not deeper and rank_before_statics(v) >= rank
 
-        for fraction, turn_only in RELAX_TRIES:
-            trial = poses.copy()
-            trial[i] = P.interpolate(poses[i], prediction[i], fraction)
-            if turn_only:
-                trial[i, :3] = poses[i, :3]
-            v = judge.judge_parts(surfaces, trial, screen=worth_statics)
-            if v is not None and candidate_rank(v) >= rank:
-                poses, verdict = trial, v
+        moved = False
+        move = part_moves(reaches, poses, prediction)
+        for i in np.argsort(-move, kind="stable"):
+            if move[i] <= cfg.relax_move:
                 break
+            for fraction, turn_only in RELAX_TRIES:
+                trial = poses.copy()
+                trial[i] = P.interpolate(poses[i], prediction[i], fraction)
+                if turn_only:
+                    trial[i, :3] = poses[i, :3]
+                if part_moves(reaches[i:i + 1], trial[i:i + 1], poses[i:i + 1])[0] <= cfg.relax_move:
+                    continue  # too small a step back to be worth a verdict
+                v = judge.judge_parts(surfaces, trial, screen=worth_statics, cache=cache)
+                if v is not None and candidate_rank(v) >= rank:
+                    poses, verdict, moved = trial, v, True
+                    break
+        if not moved:
+            break
     return poses, verdict
 
 
