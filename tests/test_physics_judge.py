@@ -184,3 +184,23 @@ def test_a_screen_stops_the_judge_before_the_statics_or_changes_nothing(judge, m
     stopped = Judge(config)
     monkeypatch.setattr(stopped, "_statics", no_statics)
     assert stopped.judge_parts(surfaces, overlapping, screen=lambda v: not v.interpenetrating_pairs) is None
+
+
+def test_a_pair_cache_gives_the_same_verdicts_and_measures_only_the_pairs_that_moved(monkeypatch):
+    from assembly_sim.physics import surface_query as sq
+    from assembly_sim.physics.judge import assembly_surfaces
+
+    asm = procedural.generate("storage", 3)
+    surfaces, judge = assembly_surfaces(asm), Judge(PhysicsConfig(modes=("jointed",)))
+    moved = asm.poses.copy()
+    moved[1, 0] += 0.003
+    measured, measure = [], sq._pairs_geometry
+    monkeypatch.setattr(sq, "_pairs_geometry",
+                        lambda s, f, pairs, *a: measured.append(pairs) or measure(s, f, pairs, *a))
+    cache = sq.PairCache()
+    for poses in (asm.poses, moved, asm.poses):
+        cached = judge.judge_parts(surfaces, poses, cache=cache)
+        assert cached.record() == judge.judge_parts(surfaces, poses).record()
+    cached = measured[0::2]
+    assert cached[1] and all(1 in pair for pair in cached[1])  # only the pairs of the part that moved
+    assert len(cached[1]) < len(cached[0]) and cached[2] == cached[1]  # and back: those again

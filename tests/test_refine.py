@@ -232,7 +232,8 @@ def test_relax_goes_over_the_parts_again_when_one_put_back_makes_room():
     once, _ = relax(surfaces, refined, prediction, verdict, judge, reaches,
                     RefineConfig(relax_move=1e-3, relax_passes=1))
     assert not np.allclose(once[1], prediction[1])  # cube b, not yet back, stood in a's way
-    poses, verdict = relax(surfaces, refined, prediction, verdict, judge, reaches, RefineConfig(relax_move=1e-3))
+    poses, verdict = relax(surfaces, refined, prediction, verdict, judge, reaches,
+                           RefineConfig(relax_move=1e-3))
     assert np.allclose(poses, prediction) and verdict.plausible and not verdict.interpenetrating_pairs
 
 
