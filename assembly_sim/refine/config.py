@@ -79,14 +79,18 @@ class RefineConfig:
             other within ``capture``, per sample, against 1 per unit of a part's move (taking a
             part out of another costs 1000, letting a face contact open 20).
         relax_move: a part the kept refinement moved farther than this (its surface, at most)
-            is put back towards its prediction, all the way, half-way or a quarter of the way,
-            else its rotation alone all or half the way, the first that the judge rates no
-            worse with no overlap deeper (:func:`~assembly_sim.refine.refinement.relax`): the
+            is put back towards its prediction, all, half, a quarter or an eighth of the way,
+            else its rotation alone all or half the way (a step back shorter than this is not
+            tried), the first that the judge rates no worse with no overlap deeper
+            (:func:`~assembly_sim.refine.refinement.relax`): the
             moves the verdict does not need cost geometry (on every 5th of the 500 held-out
             procedural predictions refinement raised SCD 14% unrelaxed, 12% relaxed, with
             plausible unchanged; 0: not relaxed). Relaxed, any refinement that takes every
             overlap out is kept, plausible or not: keeping only those that moved no part 0.02
             or more gave new interpenetration 0.18 there (0.10 kept all), SCD 0.220 (0.222).
+        relax_passes: relaxing goes over the parts again while a pass puts one back, at most
+            this many passes (a part put back can make room for another; each pass may let an
+            overlap deepen by ``depth_tolerance``).
         sample_spacing: the refinement measures each part at about one surface sample per
             this squared of area (the judge's own samples, thinned; the judge's spacing is
             0.008): fewer samples, faster refinement. The verdicts use every sample.

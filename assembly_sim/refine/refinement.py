@@ -257,10 +257,10 @@ def relax(surfaces: list[PartSurface], poses: np.ndarray, prediction: np.ndarray
     ``(N,)`` as in :func:`part_moves`) put back towards it, farthest first, by the first of
     ``RELAX_TRIES`` (a fraction of the way, of the whole pose or of the rotation alone) that
     the judge rates no worse (:func:`candidate_rank`) with no overlap deeper by more than
-    ``cfg.depth_tolerance`` than ``verdict`` has it; a trial its overlaps rule out is not
-    weighed by the statics. The parts are gone over again while a pass puts one back, at most
-    ``cfg.relax_passes`` times (a part put back can make room for another). Returns the poses
-    and their verdict.
+    ``cfg.depth_tolerance`` than at the start of the pass; a trial its overlaps rule out is
+    not weighed by the statics, and a step back shorter than ``cfg.relax_move`` is not tried.
+    The parts are gone over again while a pass puts one back, at most ``cfg.relax_passes``
+    times (a part put back can make room for another). Returns the poses and their verdict.
 
     The passes move every part that any term pulls on, and the contact terms pull on faces that
     need no contact (a shelf near a divider it does not rest on): a move the verdict does not
