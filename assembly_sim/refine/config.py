@@ -82,10 +82,11 @@ class RefineConfig:
             is put back towards its prediction, all, half, a quarter or an eighth of the way,
             else its rotation alone all or half the way (a step back shorter than this is not
             tried), the first that the judge rates no worse with no overlap deeper
-            (:func:`~assembly_sim.refine.refinement.relax`): the
-            moves the verdict does not need cost geometry (on every 5th of the 500 held-out
-            procedural predictions refinement raised SCD 14% unrelaxed, 12% relaxed, with
-            plausible unchanged; 0: not relaxed). Relaxed, any refinement that takes every
+            (:func:`~assembly_sim.refine.refinement.relax`): the moves the verdict does not
+            need cost geometry (on every 5th of the 500 held-out procedural predictions
+            refinement raised SCD 14% unrelaxed, 12% relaxed once over the parts, with
+            plausible unchanged; on all 500, 9.3% relaxed once, 3.9% over ``relax_passes``;
+            0: not relaxed). Relaxed, any refinement that takes every
             overlap out is kept, plausible or not: keeping only those that moved no part 0.02
             or more gave new interpenetration 0.18 there (0.10 kept all), SCD 0.220 (0.222).
         relax_passes: relaxing goes over the parts again while a pass puts one back, at most
