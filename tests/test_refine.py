@@ -197,6 +197,16 @@ def test_a_part_move_counts_the_turn_at_the_farthest_point():
     np.testing.assert_array_equal(part_moves(reaches, poses, poses), 0.0)
 
 
+def test_an_overlap_deeper_than_the_bounds_is_taken_out_within_the_wider_ones():
+    asm = _block_and_cube()
+    sunk = _moved(asm.poses, 1, -0.05)  # deeper than max_translation: 0.04 up leaves 0.01 in
+    narrow = refine_poses(asm, sunk, asm.order, RefineConfig(wide_translation=0.04, wide_rotation_deg=6.0))
+    assert narrow.after.interpenetrating_pairs
+    r = refine_poses(asm, sunk, asm.order)
+    assert r.refined and r.after.plausible and not r.after.interpenetrating_pairs
+    assert 0.04 < r.translation.max() <= RefineConfig().wide_translation + 1e-9
+
+
 def test_relax_puts_back_the_moves_the_verdict_does_not_need():
     asm = _block_and_cube()
     surfaces, judge = assembly_surfaces(asm), Judge(STATIC)

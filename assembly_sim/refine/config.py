@@ -24,6 +24,13 @@ class RefineConfig:
     Attributes:
         max_translation: farthest a part may move from its prediction.
         max_rotation_deg: most a part may turn from its prediction (degrees).
+        wide_translation: when neither refinement (from the prediction, from its rotations
+            squared) takes the overlaps out, it is refined once more from the prediction with
+            the parts allowed this far from it, kept only when plausible and clear (on the
+            500 held-out procedural predictions: plausible 0.800 -> 0.818, new
+            interpenetration 0.116 -> 0.098, SCD rise 3.9% -> 4.2%; counted whatever it
+            reached, new interpenetration 0.094 but SCD +6.6%)...
+        wide_rotation_deg: ... and this far round (degrees).
         clearance: a surface reaching closer than this to another (or into it) is pushed out to
             it: touching, clear of interpenetration.
         hold: a face farther than this from a parallel face it faces is pulled in to it (well
@@ -101,6 +108,8 @@ class RefineConfig:
 
     max_translation: float = 0.04
     max_rotation_deg: float = 6.0
+    wide_translation: float = 0.06
+    wide_rotation_deg: float = 9.0
     clearance: float = 1e-4
     hold: float = 0.0025
     capture: float = 0.02
@@ -131,7 +140,8 @@ class RefineConfig:
     physics: PhysicsConfig = field(default_factory=_static_judge)
 
     def __post_init__(self) -> None:
-        positive = ("max_translation", "max_rotation_deg", "sample_spacing", "clearance", "hold",
+        positive = ("max_translation", "max_rotation_deg", "wide_translation", "wide_rotation_deg",
+                    "sample_spacing", "clearance", "hold",
                     "capture", "floor_capture", "step", "square_move")
         for name in positive:
             value = getattr(self, name)

@@ -26,7 +26,10 @@ How:
 5. when neither is plausible and clear, steps 2 to 4 run again from the prediction with its
    rotations squared: each within ``RefineConfig.square_deg`` of a rotation square to the
    assembly's axes starts from that one, and the bounds hold it near it (the furniture prior
-   of :mod:`~assembly_sim.refine.alignment`: a frame tilted a few degrees stands on one leg).
+   of :mod:`~assembly_sim.refine.alignment`: a frame tilted a few degrees stands on one leg);
+6. when the best candidate still overlaps, steps 2 to 4 run once more from the prediction
+   with wider bounds (``RefineConfig.wide_translation``, ``wide_rotation_deg``); their
+   candidates count only when one is plausible and clear.
 
 The best candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least
 from the prediction) is kept when it rates better than the prediction and is plausible or
@@ -230,6 +233,17 @@ def refine_surfaces(
         if square.any():
             more, extra = _candidates(surfaces, work, squared, order, cfg, judge)
             candidates, iterations = candidates + more, iterations + extra
+    best = max(c[1] for c in candidates)
+    if not best[0] and not best[2]:
+        # Still overlapping: again from the prediction with wider bounds (an overlap the
+        # bounds would not let out). They count only when they get there: they move the
+        # parts farther.
+        wide = dataclasses.replace(cfg, max_translation=cfg.wide_translation,
+                                   max_rotation_deg=cfg.wide_rotation_deg)
+        more, extra = _candidates(surfaces, work, prediction, order, wide, judge)
+        iterations += extra
+        if max(c[1] for c in more)[0]:
+            candidates += more
     current, _, after = max(candidates, key=lambda c: (c[1], -_spread(surfaces, c[0], prediction)))
     refined = keep_refinement(before, after)
     if refined and cfg.relax_move > 0:
