@@ -139,10 +139,11 @@ def test_a_plausible_assembly_is_left_as_it_is():
 
 def test_moves_stay_within_the_bounds():
     asm = _block_and_cube()
-    cfg = RefineConfig(max_translation=0.01, max_rotation_deg=2.0)
-    deep = _moved(asm.poses, 1, -0.05)  # 5 cm deep: more than a part may move
+    cfg = RefineConfig(max_translation=0.01, max_rotation_deg=2.0,
+                       wide_translation=0.02, wide_rotation_deg=3.0)
+    deep = _moved(asm.poses, 1, -0.05)  # 5 cm deep: more than a part may move, even in the wider try
     r = refine_poses(asm, deep, asm.order, cfg)
-    assert r.translation.max() <= 0.01 + 1e-9 and r.rotation_deg.max() <= 2.0 + 1e-6
+    assert r.translation.max() <= 0.02 + 1e-9 and r.rotation_deg.max() <= 3.0 + 1e-6
 
 
 def test_a_floating_assembly_keeps_its_height():

@@ -151,6 +151,8 @@ class RefineConfig:
             raise ValueError("expected clearance < keep < the contact distance and the capture distance")
         if self.relax_move < 0:
             raise ValueError(f"relax_move must not be negative, got {self.relax_move}")
+        if self.wide_translation < self.max_translation or self.wide_rotation_deg < self.max_rotation_deg:
+            raise ValueError("the wide bounds must be at least max_translation and max_rotation_deg")
         if self.relax_passes < 1:
             raise ValueError(f"relax_passes must be at least 1, got {self.relax_passes}")
         if not 0 <= self.square_deg < 45:
