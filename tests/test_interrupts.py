@@ -89,15 +89,15 @@ def start(argv: list[str], tmp_path: Path) -> tuple[subprocess.Popen, str, dict]
     return proc, marker, env
 
 
-def wait_until(proc: subprocess.Popen, condition, what: str, within: float = START_WITHIN) -> None:
-    deadline = time.monotonic() + within
+def wait_until(proc: subprocess.Popen, condition, what: str) -> None:
+    deadline = time.monotonic() + START_WITHIN
     while not condition():
         if proc.poll() is not None:
             out, err = proc.communicate()
             pytest.fail(f"the run ended (status {proc.returncode}) before {what}:\n{err}")
         if time.monotonic() > deadline:
             proc.kill()
-            pytest.fail(f"no {what} within {within} s")
+            pytest.fail(f"no {what} within {START_WITHIN} s")
         time.sleep(0.02)
 
 
@@ -214,11 +214,12 @@ def test_demo_stops_within_seconds_in_its_evaluation_and_a_rerun_resumes(tmp_pat
 
     total = 2 * len(CATEGORIES)
     out = tmp_path / "demo"
-    argv = ["demo", "--count", "2", "--out", out, "--no-progress"]
+    # Training seeds: their predictions refine in seconds (the held-out demo seeds take minutes on
+    # 2 cores, and the demo refines before it evaluates).
+    argv = ["demo", "--count", "2", "--seed", "1", "--out", out, "--no-progress"]
     proc, marker, env = start(argv, tmp_path)
     results = out / "evaluation" / "results.jsonl"
-    # The demo refines its predictions before it evaluates them: minutes on 2 cores.
-    wait_until(proc, lambda: results.exists() and results.read_text().count("\n") >= 1, "a record", 360.0)
+    wait_until(proc, lambda: results.exists() and results.read_text().count("\n") >= 1, "a record")
     took, err = interrupt(proc, marker, signal.SIGTERM)
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert took < STOP_WITHIN, f"took {took:.1f} s to stop"

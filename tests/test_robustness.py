@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from assembly_sim import demo
 from assembly_sim.cli import main
 from assembly_sim.commands import generate as generate_command
 from assembly_sim.commands.render import render_dataset
@@ -663,13 +664,21 @@ def test_demo_goes_on_past_a_failed_assembly_and_says_so_in_its_status(tmp_path,
             raise RuntimeError("simulated judge failure")
         return Verdict(**P_RECORD)
 
+    def refine(data, predictions, refined, *args):
+        # Not this test's subject (tests/test_interrupts.py runs the demo whole), and minutes
+        # of work: the refined predictions are the predictions.
+        shutil.copyfile(predictions, refined)
+        return {}
+
     monkeypatch.setattr(pipeline, "run_evaluation", lambda *a, **k: real(*a, judge=judge, **k))
+    monkeypatch.setattr(demo, "_refine", refine)
     rc, lines, stdout = run_out(capsys, "demo", "--count", "1", "--out", tmp_path / "demo", "--workers", "1",
                                 "--no-progress")
     assert rc == 1 and any("simulated judge failure" in line for line in lines)
     assert "1 assemblies failed" in lines[-1] and "report:" in stdout
-    results = (tmp_path / "demo" / "evaluation" / "results.jsonl").read_text().splitlines()
-    assert len(results) == len(procedural.CATEGORIES) - 1  # one assembly per category, the table failed
+    for name in ("evaluation", "evaluation_refined"):
+        results = (tmp_path / "demo" / name / "results.jsonl").read_text().splitlines()
+        assert len(results) == len(procedural.CATEGORIES) - 1  # one assembly per category, the table failed
 
 
 def test_rollout_refuses_to_overwrite_outputs(tmp_path, capsys):
