@@ -87,3 +87,19 @@ def test_a_program_the_simplex_stalls_on_is_settled_by_the_interior_point_method
     verdict = Judge(PhysicsConfig(modes=("jointed",))).judge_parts(assembly_surfaces(desk), STALLED_DESK)
     assert methods == ["highs-ds", "highs-ipm"]
     assert not verdict.plausible  # no forces balance it: the interior point method's answer
+
+
+def test_a_simplex_out_of_iterations_hands_over_to_the_interior_point_method(monkeypatch):
+    # The simplex is stopped by a count of iterations, not by a clock: a loaded machine gives the
+    # same verdicts.
+    settled = _cantilever([1e-3] * 4)
+    methods = []
+
+    def recording(c, **kwargs):
+        methods.append((kwargs["method"], kwargs.get("options")))
+        return linprog(c, **kwargs)
+
+    monkeypatch.setattr(statics, "linprog", recording)
+    monkeypatch.setattr(statics, "SIMPLEX_ITERATIONS", 1)
+    assert np.isclose(_cantilever([1e-3] * 4), settled, rtol=1e-4)
+    assert methods == [("highs-ds", {"maxiter": 1}), ("highs-ipm", None)]

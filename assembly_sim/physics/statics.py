@@ -38,7 +38,10 @@ from scipy.sparse import coo_matrix
 from assembly_sim.physics.config import GRAVITY
 from assembly_sim.physics.surface_query import ContactPatch
 
-SIMPLEX_SECONDS = 2.0  # a program the dual simplex has not settled by then has stalled (most take < 0.1 s)
+# A program the dual simplex has not settled in this many iterations has stalled: the most that
+# any of 189 judged programs of real and procedural products took was 810 (about 0.1 s). A count,
+# not a time limit: the verdict must not depend on the machine's load.
+SIMPLEX_ITERATIONS = 10_000
 
 
 @dataclass
@@ -70,12 +73,12 @@ def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _solve(cost: np.ndarray, a_eq, b_eq: np.ndarray, bounds: np.ndarray):
     """``linprog``: the dual simplex (exact vertex solutions, fast on these programs), or, when
-    it stops without an answer (numerical trouble, or ``SIMPLEX_SECONDS`` run out), the interior
+    it stops without an answer (numerical trouble, or ``SIMPLEX_ITERATIONS`` run out), the interior
     point method. On a few nearly infeasible programs the simplex cycles: one of a refined desk
     (17 parts, 4204 columns) ran 324 s into "numerical difficulties", which the interior point
     method calls infeasible in 0.1 s."""
     res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs-ds",
-                  options={"time_limit": SIMPLEX_SECONDS})
+                  options={"maxiter": SIMPLEX_ITERATIONS})
     if res.status in (0, 2):  # optimal, or infeasible
         return res
     return linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs-ipm")
