@@ -45,22 +45,19 @@ def cli(*args: object, check: bool = True) -> float:
 
 def refine(data: Path, predictions: str, out: Path, workers: int) -> list[float]:
     """Refine (the package's ``refine_dataset``, what ``assembly-sim refine`` runs); resumes, and
-    skips a finished run. Returns the seconds of each refinement, kept in ``OUT.seconds.json``."""
+    skips a finished run. Returns the seconds of each refinement (kept in ``OUT.run.json``)."""
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation.predictions import open_source
-    from assembly_sim.refine.run import partial_dir, refine_dataset
+    from assembly_sim.refine.run import partial_dir, refine_dataset, run_file
 
-    log = out.with_name(out.name + ".seconds.json")
-    if out.exists() and log.exists() and not partial_dir(out).exists():
-        return json.loads(log.read_text())
+    if out.exists() and run_file(out).exists() and not partial_dir(out).exists():
+        return [s["seconds"] for s in json.loads(run_file(out).read_text())["assemblies"].values()]
     print(f"refine {data} --predictions {predictions} --out {out} --workers {workers}", flush=True)
     run = refine_dataset(load_dataset(data), open_source(predictions), out, workers=workers,
                          overwrite=not partial_dir(out).exists(), progress=False)
     for key, err in run.failed.items():
         print(f"  {key}: failed: {err}")
-    times = [r["summary"]["seconds"] for r in run.records]
-    log.write_text(json.dumps(times))
-    return times
+    return [r["summary"]["seconds"] for r in run.records]
 
 
 def evaluate(data: Path, predictions: str | Path, out: Path, workers: int) -> dict:

@@ -22,6 +22,7 @@ from assembly_sim.errors import UserError
 from assembly_sim.evaluation.predictions import open_source
 from assembly_sim.predictions_file import read_predictions
 from assembly_sim.refine import run as refine_run
+from assembly_sim.refine.config import RefineConfig
 from tests.common import box_stack, box_table
 
 
@@ -87,6 +88,12 @@ def test_refine_writes_a_predictions_file_that_evaluate_reads(data, tmp_path, ca
         assert pred.order == given[key].order  # the order is kept
         assert pred.poses.shape == given[key].poses.shape
     assert not refine_run.partial_dir(out).exists()  # finished: no partial results left
+    # The settings and each assembly's summary are kept beside the output.
+    record = json.loads(refine_run.run_file(out).read_text())
+    assert record["options"]["config"] == RefineConfig().to_json()
+    assert record["predictions_spec"] == str(preds)
+    assert list(record["assemblies"]) == list(refined)
+    assert all(not s["plausible_before"] and s["seconds"] > 0 for s in record["assemblies"].values())
     rc, lines, stdout = _run(capsys, "evaluate", data, "--predictions", out, "--out", tmp_path / "ev",
                              "--physics-modes", "jointed", "--no-progress")
     assert rc == 0, lines
@@ -189,3 +196,16 @@ def test_a_resume_refines_again_an_assembly_that_changed(data, tmp_path, monkeyp
                                     isolate=False, log=logged.append)
     assert run.complete and any("box_table: the assembly changed" in m for m in logged)
     assert sorted(calls) == ["box_table", "stack3"]
+
+
+def test_the_demo_refines_again_only_for_other_inputs(data, tmp_path):
+    from assembly_sim import demo
+
+    preds, out = _sunk(data, tmp_path / "pred.json"), tmp_path / "refined.json"
+    first = demo._refine(data, preds, out, 1, False)
+    assert first["assemblies"] == 3 and first["plausible_after"] > first["plausible_before"]
+    assert demo._refine(data, preds, out, 1, False) == {"resumed": True}  # the same inputs: kept
+    _sunk(data, preds, dz=-0.02)  # other predictions (another checkpoint's)
+    assert demo._refine(data, preds, out, 1, False)["assemblies"] == 3
+    refine_run.run_file(out).write_text("{not json")  # a record it cannot read: refined again
+    assert demo._refine(data, preds, out, 1, False)["assemblies"] == 3

@@ -11,7 +11,9 @@ Resume: while a run is unfinished its results live beside the output, in ``OUT.p
 same inputs continues from there (a truncated last line, left by an interruption, is redone); a
 rerun with other inputs is refused (``overwrite`` starts afresh); a finished assembly whose data
 changed since is refined again. The output file is written when the run ends (also with some
-assemblies failed: the others are kept); the partial folder is removed once every assembly is
+assemblies failed: the others are kept), and beside it ``OUT.run.json``: the run's inputs and
+settings (``run.json``'s record) and each refined assembly's summary (its verdicts before and
+after, how far it moved, its seconds); the partial folder is removed once every assembly is
 refined. An existing output without a partial folder is refused unless ``overwrite``.
 
 A broken assembly (unreadable, or a prediction that does not fit it) is named and skipped; a
@@ -97,6 +99,12 @@ def partial_dir(out: str | Path) -> Path:
     return out.with_name(out.name + PARTIAL_SUFFIX)
 
 
+def run_file(out: str | Path) -> Path:
+    """Where the finished run into ``out`` records its settings and summaries."""
+    out = Path(out)
+    return out.with_name(out.name + "." + RUN)
+
+
 def refine_task(payload: tuple) -> dict[str, Any]:
     """Worker entry point: refine one ``(assembly, prediction, config)``; the record's body."""
     assembly, prediction, config = payload
@@ -139,6 +147,7 @@ def _prepare(out: Path, partial: Path, run: dict, overwrite: bool) -> None:
     if overwrite:
         shutil.rmtree(partial, ignore_errors=True)
         out.unlink(missing_ok=True)
+        run_file(out).unlink(missing_ok=True)
     elif (partial / RUN).exists():
         try:
             old = json.loads((partial / RUN).read_text(encoding="utf-8"))
@@ -257,6 +266,8 @@ def refine_dataset(
     result.records = sorted(records.values(), key=lambda r: rank.get(r["id"], len(rank)))
     if result.records:
         write_predictions(out, {r["id"]: Prediction(r["poses"], r["order"]) for r in result.records})
+        summaries = {r["id"]: r["summary"] for r in result.records}
+        atomic_io.write_json(run_file(out), {**run, "assemblies": summaries})
         result.out = out
     if result.complete:
         shutil.rmtree(partial, ignore_errors=True)
