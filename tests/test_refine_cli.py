@@ -81,6 +81,7 @@ def test_refine_writes_a_predictions_file_that_evaluate_reads(data, tmp_path, ca
     assert rc == 0, lines
     assert re.search(r"plausible \(judged alone\): 0 of 3 before, [123] of 3 after", stdout), stdout
     assert f"predictions: {out} (3 assemblies" in stdout
+    assert f"settings and per-assembly summaries: {refine_run.run_file(out)}" in stdout
     refined = read_predictions(out).predictions
     given = read_predictions(preds).predictions
     assert list(refined) == list(given)  # dataset order

@@ -33,7 +33,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     refinement failed."""
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation.predictions import open_source
-    from assembly_sim.refine.run import refine_dataset
+    from assembly_sim.refine.run import refine_dataset, run_file
 
     if not math.isfinite(args.task_timeout) or args.task_timeout < 0:
         raise UserError(f"--task-timeout must be a number of seconds >= 0, got {args.task_timeout}")
@@ -50,6 +50,8 @@ def cmd_refine(args: argparse.Namespace) -> int:
     resumed = f", {run.resumed} from an earlier run" if run.resumed else ""
     print(f"predictions: {run.out or 'none written'} ({n} assemblies{resumed}, {run.n_skipped} without "
           f"a prediction, {len(run.failed)} failed{timing})")
+    if run.out:
+        print(f"settings and per-assembly summaries: {run_file(run.out)}")
     if run.failed:
         print(f"{len(run.failed)} assemblies failed (named above); rerun to retry them", file=sys.stderr)
     if run.input_errors:
