@@ -11,7 +11,6 @@ CLI, the composition root, hands it ``model.predict.predict_dataset`` with the s
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -34,14 +33,6 @@ def _stage(k: int, name: str) -> None:
     print(f"[{k}/{STAGES}] {name}", file=sys.stderr, flush=True)
 
 
-def _fingerprint(run: Path) -> str | None:
-    """The fingerprint a finished run recorded, if it is readable."""
-    try:
-        return json.loads(run.read_text(encoding="utf-8")).get("fingerprint")
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
 def _refine(data: Path, predictions: Path, refined: Path, workers: int, progress: bool) -> dict[str, Any]:
     """Refine the predictions into ``refined``, unless a finished run of the same inputs made it
     (the fingerprint in its ``refined.json.run.json``): a rerun after another checkpoint's
@@ -50,15 +41,14 @@ def _refine(data: Path, predictions: Path, refined: Path, workers: int, progress
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation.predictions import open_source
     from assembly_sim.refine.config import RefineConfig
-    from assembly_sim.refine.run import partial_dir, refine_dataset, run_file, run_record
+    from assembly_sim.refine.run import finished_run, partial_dir, refine_dataset, run_record
 
     dataset, source, config = load_dataset(data), open_source(str(predictions)), RefineConfig()
-    fingerprint = run_record(source, dataset, config)["fingerprint"]
-    unfinished = partial_dir(refined).exists()
-    if refined.exists() and not unfinished and _fingerprint(run_file(refined)) == fingerprint:
+    finished = finished_run(refined)
+    if finished and finished.get("fingerprint") == run_record(source, dataset, config)["fingerprint"]:
         return {"resumed": True}
     run = refine_dataset(dataset, source, refined, config, workers=workers, progress=progress,
-                         overwrite=not unfinished)
+                         overwrite=not partial_dir(refined).exists())
     n = len(run.records)
     return {"assemblies": n, "plausible_before": run.count("plausible_before"),
             "plausible_after": run.count("plausible_after"), "refined": run.count("refined"),

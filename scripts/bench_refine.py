@@ -48,10 +48,11 @@ def refine(data: Path, predictions: str, out: Path, workers: int) -> list[float]
     skips a finished run. Returns the seconds of each refinement (kept in ``OUT.run.json``)."""
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.evaluation.predictions import open_source
-    from assembly_sim.refine.run import partial_dir, refine_dataset, run_file
+    from assembly_sim.refine.run import finished_run, partial_dir, refine_dataset
 
-    if out.exists() and run_file(out).exists() and not partial_dir(out).exists():
-        return [s["seconds"] for s in json.loads(run_file(out).read_text())["assemblies"].values()]
+    finished = finished_run(out)
+    if finished:
+        return [s["seconds"] for s in finished["assemblies"].values()]
     print(f"refine {data} --predictions {predictions} --out {out} --workers {workers}", flush=True)
     run = refine_dataset(load_dataset(data), open_source(predictions), out, workers=workers,
                          overwrite=not partial_dir(out).exists(), progress=False)

@@ -105,6 +105,19 @@ def run_file(out: str | Path) -> Path:
     return out.with_name(out.name + "." + RUN)
 
 
+def finished_run(out: str | Path) -> dict[str, Any] | None:
+    """The record of a finished run into ``out`` (``run_file``): None when there is no output,
+    the run is unfinished, or its record is missing or unreadable."""
+    out = Path(out)
+    if not out.exists() or partial_dir(out).exists():
+        return None
+    try:
+        record = json.loads(run_file(out).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
 def refine_task(payload: tuple) -> dict[str, Any]:
     """Worker entry point: refine one ``(assembly, prediction, config)``; the record's body."""
     assembly, prediction, config = payload
