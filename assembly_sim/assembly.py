@@ -69,6 +69,13 @@ class Assembly:
         return len(self.parts)
 
     @property
+    def parts_touch(self) -> bool:
+        """Whether its parts are modelled touching at their joints, reaching nowhere into each
+        other: the generator's furniture (metadata ``source`` ``"procedural"``). Other sources'
+        meshes may overlap at a joint (a dowel in its hole), as real products' do."""
+        return self.metadata.get("source") == "procedural"
+
+    @property
     def group_ids(self) -> np.ndarray:
         """``(N,)`` index of each part's equivalence group."""
         ids = np.empty(self.n_parts, dtype=np.int64)

@@ -137,6 +137,23 @@ def test_a_plausible_assembly_is_left_as_it_is():
     assert np.array_equal(r.poses, asm.poses) and r.translation.max() == 0.0
 
 
+def test_a_joint_deep_overlap_is_kept_only_where_parts_may_overlap_at_joints():
+    # 0.012 deep: within the judge's joint allowance (0.02), beyond its interpenetration depth.
+    asm = _block_and_cube()
+    sunk = _moved(asm.poses, 1, -0.012)
+    asm.metadata["source"] = "parts-tree"  # a real product's meshes may overlap at a joint
+    kept = refine_poses(asm, sunk, asm.order)
+    assert kept.before.interpenetrating_pairs == [[0, 1]] and not kept.before.new_interpenetrating_pairs
+    asm.metadata["source"] = "procedural"  # the generator's parts touch: no joint to keep
+    assert asm.parts_touch
+    r = refine_poses(asm, sunk, asm.order)
+    assert r.before.new_interpenetrating_pairs == [[0, 1]] and not r.before.plausible
+    assert r.refined and r.after.plausible and r.after.interpenetrating_pairs == []
+    assert r.poses[1, 2] - sunk[1, 2] > 0.008
+    none = RefineConfig(touching_joint_depth=None)  # the allowance for every assembly
+    assert refine_poses(asm, sunk, asm.order, none).before.new_interpenetrating_pairs == []
+
+
 def test_moves_stay_within_the_bounds():
     asm = _block_and_cube()
     cfg = RefineConfig(max_translation=0.01, max_rotation_deg=2.0,
@@ -327,3 +344,5 @@ def test_bad_input_is_refused():
         RefineConfig(hold=0.01)
     with pytest.raises(ValueError, match="rounds"):
         RefineConfig(rounds=0)
+    with pytest.raises(ValueError, match="touching_joint_depth"):
+        RefineConfig(touching_joint_depth=-0.01)

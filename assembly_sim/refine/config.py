@@ -7,7 +7,7 @@ a resume with other settings is refused.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from assembly_sim.physics.config import PhysicsConfig
@@ -103,7 +103,13 @@ class RefineConfig:
             this squared of area (the judge's own samples, thinned; the judge's spacing is
             0.008): fewer samples, faster refinement. The verdicts use every sample.
         physics: the judge's settings for the verdicts (static check only: no hulls, no
-            simulation; judged alone, its joint allowance applies).
+            simulation; judged alone, its joint allowance ``joint_depth`` applies).
+        touching_joint_depth: the joint allowance instead for an assembly whose parts are
+            modelled touching (:attr:`~assembly_sim.assembly.Assembly.parts_touch`: the
+            generator's furniture): a product with no overlapping joints has none for the
+            refinement to keep (None: ``physics.joint_depth``). Kept within the allowance, two
+            held-out storage units lost PA (0.97405 -> 0.97375 over the 500) and 29 of the 500
+            stayed interpenetrating against their ground truth.
     """
 
     max_translation: float = 0.04
@@ -138,6 +144,7 @@ class RefineConfig:
     relax_passes: int = 6
     sample_spacing: float = 0.016
     physics: PhysicsConfig = field(default_factory=_static_judge)
+    touching_joint_depth: float | None = 0.0
 
     def __post_init__(self) -> None:
         positive = ("max_translation", "max_rotation_deg", "wide_translation", "wide_rotation_deg",
@@ -163,8 +170,16 @@ class RefineConfig:
             raise ValueError("expected clearance < hold < the contact distance and the capture distance")
         if self.rounds < 1:
             raise ValueError(f"rounds must be at least 1, got {self.rounds}")
+        if self.touching_joint_depth is not None and self.touching_joint_depth < 0:
+            raise ValueError(f"touching_joint_depth must not be negative, got {self.touching_joint_depth}")
         if self.iterations < 1 or self.joint_iterations < 0:
             raise ValueError("iterations must be at least 1 and joint_iterations at least 0")
+
+    def judge_physics(self, parts_touch: bool) -> PhysicsConfig:
+        """The judge's settings for an assembly whose parts are modelled touching or not."""
+        if parts_touch and self.touching_joint_depth is not None:
+            return replace(self.physics, joint_depth=self.touching_joint_depth)
+        return self.physics
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON types (what the refine fingerprint records)."""

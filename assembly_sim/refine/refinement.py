@@ -18,7 +18,8 @@ How:
 3. the depenetration program (:func:`~assembly_sim.refine.projection.project`) takes out the
    overlaps that pass left, as constraints;
 4. the judge (static check: interpenetration, contacts, jointed stability; judged alone, its
-   joint allowance applies) rates the prediction and both candidates, the Gauss-Newton poses
+   joint allowance applies, none for an assembly whose parts are modelled touching:
+   ``RefineConfig.judge_physics``) rates the prediction and both candidates, the Gauss-Newton poses
    and the projected ones (the program can open a contact the first pass held); steps 2 and 3
    run again from the projected poses, ``RefineConfig.rounds`` times in all, until a candidate
    is plausible and clear (the later rounds' candidates count only then: they move the parts
@@ -369,9 +370,11 @@ def refine_poses(
         order: the predicted placement sequence (default: bottom to top).
         config: the settings (default :class:`RefineConfig`).
         judge: the judge rating the prediction and the refinement (default: one built from
-            ``config.physics``).
+            ``config.judge_physics(assembly.parts_touch)``).
     Returns:
         A :class:`Refinement`: the refined poses, the verdicts before and after, how far each
         part moved.
     """
+    config = config or RefineConfig()
+    judge = judge or Judge(config.judge_physics(assembly.parts_touch))
     return refine_surfaces(assembly_surfaces(assembly), poses, order, config, judge)
