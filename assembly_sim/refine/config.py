@@ -107,9 +107,10 @@ class RefineConfig:
         touching_joint_depth: the joint allowance instead for an assembly whose parts are
             modelled touching (:attr:`~assembly_sim.assembly.Assembly.parts_touch`: the
             generator's furniture): a product with no overlapping joints has none for the
-            refinement to keep (None: ``physics.joint_depth``). Kept within the allowance, two
-            held-out storage units lost PA (0.97405 -> 0.97375 over the 500) and 29 of the 500
-            stayed interpenetrating against their ground truth.
+            refinement to keep (None: ``physics.joint_depth``). On the 500 held-out procedural
+            predictions, refined with the allowance: plausible 0.818, new interpenetration
+            0.098, PA 0.97405 -> 0.97375 (two storage units), SCD +4.2%; without it: 0.818,
+            0.092, PA unchanged, SCD +2.9%.
     """
 
     max_translation: float = 0.04
