@@ -33,6 +33,14 @@ def test_round_trip(dataset):
     assert ds.assembly_dir(asms[0].id) == root / asms[0].id
 
 
+def test_a_generated_assembly_keeps_its_metadata(tmp_path):
+    from assembly_sim.datasets import procedural
+
+    a = procedural.generate("chair", 5)
+    b = load_assembly(save_assembly(a, tmp_path / a.id))
+    assert b.metadata == a.metadata and b.parts_touch  # refine reads it: no joint allowance
+
+
 def test_files_are_human_readable(dataset):
     root, asms = dataset
     meta = json.loads((root / asms[0].id / "assembly.json").read_text())

@@ -61,6 +61,7 @@ def test_full_tree_loads_with_ids_categories_and_derived_groups(tree):
     assert_close(got.world_mesh()[0], ref.world_mesh()[0], atol=1e-6)
     assert got.groups == ref.groups and got.order == ref.order
     assert got.metadata["source"] == "parts-tree" and got.metadata["files"][0] == "00.obj"
+    assert not got.parts_touch  # a real product's meshes may overlap at a joint
     with pytest.raises(UserError, match="read-only; convert it first"):
         ds.assembly_dir("table_lack")
 

@@ -296,6 +296,7 @@ def test_ids_and_metadata():
         assert asm.id == f"{category}_000042" and asm.category == category
         meta = asm.metadata
         assert meta["source"] == "procedural" and meta["seed"] == 42
+        assert asm.parts_touch  # refined with no joint allowance
         assert meta["template"] == procedural.choose_template(category, 42)
         json.dumps(meta)
         assert all(0 <= i < j < asm.n_parts for i, j in meta["connections"])
