@@ -13,9 +13,10 @@ Each set is refined with one worker process (``--workers``; the per-assembly tim
 the worker, on one core, the judge's verdicts before and after included), then the predictions
 and the refined predictions are evaluated alike (``assembly-sim evaluate --physics-modes
 jointed``: the static judge, each prediction judged against its own ground truth, as for every
-evaluation) and their figures printed side by side: plausible, an interpenetrating pair (new
-beyond the ground truth's own), PA, SR and SCD, plus the median seconds per assembly. Every step
-resumes (rerun into the same ``--work``). The ground truth is used only by the evaluation.
+evaluation) and their figures printed side by side, per category and over all: plausible, an
+interpenetrating pair (new beyond the ground truth's own), PA, SR and SCD, plus the median
+seconds per assembly. Every step resumes (rerun into the same ``--work``). The ground truth is
+used only by the evaluation.
 """
 
 from __future__ import annotations
@@ -61,29 +62,37 @@ def refine(data: Path, predictions: str, out: Path, workers: int) -> list[float]
     return [r["summary"]["seconds"] for r in run.records]
 
 
-def evaluate(data: Path, predictions: str | Path, out: Path, workers: int) -> dict:
-    """``assembly-sim evaluate --physics-modes jointed`` (resumes); its overall figures."""
+def _figures(group: dict) -> dict:
+    p = group["physics"]["prediction"]
+    return {"n": group["n"], "plausible": p["plausible"], "interpenetrating": p["new_interpenetrating"],
+            "pa": group["geometry"]["pa"], "sr": group["geometry"]["sr"], "scd": group["geometry"]["scd"]}
+
+
+def evaluate(data: Path, predictions: str | Path, out: Path, workers: int) -> dict[str, dict]:
+    """``assembly-sim evaluate --physics-modes jointed`` (resumes); its figures per category and
+    over all (``"all"``, last)."""
     cli("evaluate", data, "--predictions", predictions, "--out", out, "--physics-modes", "jointed",
         "--workers", workers, "--task-timeout", 300, "--no-progress", check=False)
     summary = json.loads((out / "summary.json").read_text())
-    o = summary["overall"]
-    p = o["physics"]["prediction"]
-    return {"n": o["n"], "plausible": p["plausible"], "interpenetrating": p["new_interpenetrating"],
-            "pa": o["geometry"]["pa"], "sr": o["geometry"]["sr"], "scd": o["geometry"]["scd"],
-            "failed": len(summary["failed"])}
+    if summary["failed"]:
+        print(f"  {len(summary['failed'])} failed: {sorted(summary['failed'])}")
+    groups = {c: _figures(g) for c, g in sorted(summary["per_category"].items())}
+    return groups | {"all": _figures(summary["overall"])}
 
 
 def table(rows: list[tuple[str, dict, dict, list[float]]]) -> str:
-    """Markdown: per set, before -> after."""
-    lines = ["| set | n | plausible | interpenetrating | PA | SR | SCD x1e3 | s / assembly (median) |",
-             "|---|---|---|---|---|---|---|---|"]
+    """Markdown: per set and category, before -> after."""
+    lines = ["| set | category | n | plausible | new interpenetration | PA | SR | SCD x1e3 | "
+             "s / assembly (median) |", "|---|---|---|---|---|---|---|---|---|"]
     for name, raw, ref, times in rows:
         median = f"{statistics.median(times):.2f}" if times else "-"
-        lines.append(
-            f"| {name} | {raw['n']} | {raw['plausible']:.2f} -> {ref['plausible']:.2f} | "
-            f"{raw['interpenetrating']:.2f} -> {ref['interpenetrating']:.2f} | "
-            f"{raw['pa']:.3f} -> {ref['pa']:.3f} | "
-            f"{raw['sr']:.3f} -> {ref['sr']:.3f} | {raw['scd']:.3f} -> {ref['scd']:.3f} | {median} |")
+        for category, a in raw.items():
+            b = ref[category]
+            lines.append(
+                f"| {name} | {category} | {a['n']} | {a['plausible']:.3f} -> {b['plausible']:.3f} | "
+                f"{a['interpenetrating']:.3f} -> {b['interpenetrating']:.3f} | "
+                f"{a['pa']:.5f} -> {b['pa']:.5f} | {a['sr']:.3f} -> {b['sr']:.3f} | "
+                f"{a['scd']:.4f} -> {b['scd']:.4f} | {median if category == 'all' else ''} |")
     return "\n".join(lines)
 
 
