@@ -17,6 +17,8 @@ from assembly_sim.camera import view_camera
 from assembly_sim.geometry import sampling
 
 MAX_PARTS = 20
+# The metadata ``source`` of the generator's assemblies, whose parts touch (:attr:`Assembly.parts_touch`).
+GENERATED_SOURCE = "procedural"
 
 
 @dataclass
@@ -73,7 +75,7 @@ class Assembly:
         """Whether its parts are modelled touching at their joints, reaching nowhere into each
         other: the generator's furniture (metadata ``source`` ``"procedural"``). Other sources'
         meshes may overlap at a joint (a dowel in its hole), as real products' do."""
-        return self.metadata.get("source") == "procedural"
+        return self.metadata.get("source") == GENERATED_SOURCE
 
     @property
     def group_ids(self) -> np.ndarray:

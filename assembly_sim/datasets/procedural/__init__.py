@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from assembly_sim.assembly import MAX_PARTS, Assembly, build_assembly
+from assembly_sim.assembly import GENERATED_SOURCE, MAX_PARTS, Assembly, build_assembly
 from assembly_sim.datasets.procedural import (
     benches,
     benches_more,
@@ -133,7 +133,7 @@ def generate(category: str, seed: int, max_parts: int = MAX_PARTS, template: str
     metadata: dict[str, Any] = {
         "template": d.template,
         "seed": seed,
-        "source": "procedural",
+        "source": GENERATED_SOURCE,
         "connections": [list(j) for j in d.joints],
         "params": d.params,
     }
