@@ -323,6 +323,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
     p.add_argument("--no-image-fit", action="store_true", help="keep the poses unfitted to the drawings")
+    p.add_argument("--no-order-fit", action="store_true", help="keep the steps unchecked by the drawings")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_predict)
@@ -331,17 +332,13 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
 def _cmd_predict(args: argparse.Namespace) -> int:
     _output_file(args.out, "--out", args.overwrite)
     _torch_options(args.device, args.threads)
-    from model.predict import DEFAULT_IMAGE_FIT, predict_dataset
+    from model.predict import DEFAULT_IMAGE_FIT, DEFAULT_STEP_MATCH, describe, predict_dataset
 
     s = predict_dataset(args.dataset, args.checkpoint, args.out, order=args.order,
                         conditioning=args.conditioning, device=args.device, progress=not args.no_progress,
-                        threads=args.threads, image_fit=None if args.no_image_fit else DEFAULT_IMAGE_FIT)
-    fit = f"{s['image_fit_moved']} parts moved" if s["image_fit"] else "off"
-    print(f"predictions: {args.out} ({s['assemblies']} assemblies, order {s['order']}, "
-          f"conditioning {s['conditioning']}, {s['device']}; image fit: {fit})")
-    print(f"latency per assembly: mean {s['latency_ms_mean']:.1f} ms, median {s['latency_ms_median']:.1f} "
-          f"ms, max {s['latency_ms_max']:.1f} ms (model only; reading inputs {s['input_ms_mean']:.1f} ms, "
-          f"image fit {s['image_fit_ms_mean']:.0f} ms)")
+                        threads=args.threads, image_fit=None if args.no_image_fit else DEFAULT_IMAGE_FIT,
+                        order_fit=None if args.no_order_fit else DEFAULT_STEP_MATCH)
+    print(f"predictions: {args.out} ({describe(s)})")
     return 0
 
 

@@ -15,6 +15,8 @@ the groups (mean of their members' features) and the similarity matrix is groups
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -262,14 +264,23 @@ def predict_steps(
     step_mask: torch.Tensor,
     sinkhorn_iters: int = 0,
     extents: torch.Tensor | None = None,
+    penalty: Sequence[np.ndarray | None] | None = None,
 ) -> list[np.ndarray]:
     """Predicted step of every part of every manual in the batch (a list of ``(N_b,)`` arrays).
 
     In multi-part mode each group is assigned a step and all its members share it.
+    ``penalty``: per manual, None or ``(N_b, S_b)`` subtracted from each part's similarity to
+    each step before the matching (single-part models only; ``model.drawn_order``).
     """
+    if penalty is not None and model.multi_part:
+        raise ValueError("a penalty per part and step needs a single-part order model")
     parts, steps = model(points, part_mask, images, step_mask, extents)
     units, umask, unit_of_part = unit_features(parts, part_mask, group_ids, model.multi_part)
     sim = similarity(units, steps, model.temperature).cpu().numpy()
+    for b, pen in enumerate(penalty or []):
+        if pen is not None:
+            n, s = pen.shape
+            sim[b, :n, :s] -= pen
     umask_np, smask_np = umask.cpu().numpy(), step_mask.cpu().numpy()
     uop = unit_of_part.cpu().numpy()
     out = []

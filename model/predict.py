@@ -6,7 +6,8 @@ objects (poses in the dataset's part order, world frame, unit quaternions with `
 :func:`assembly_sim.predictions_file.write_predictions`.
 
 Order modes: ``predicted`` (the order model's Hungarian assignment feeds the positional
-encodings; the output order is the parts sorted by assigned step), ``gt`` (the manual's own
+encodings; the output order is the parts sorted by assigned step; the assignment is then
+checked against the manual's drawings, :mod:`model.drawn_order`, and made again), ``gt`` (the manual's own
 steps: the upper bound) and ``none`` (a model trained without positional guidance).
 
 With a manual to guide it (every step conditioning, and an order), each predicted pose is then
@@ -18,6 +19,7 @@ given a square turn or a tilt, or slid in the image plane, onto the lines its st
 from __future__ import annotations
 
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +31,11 @@ from tqdm import tqdm
 from assembly_sim import pose as P
 from assembly_sim.errors import UserError
 from assembly_sim.manual.image_fit import DEFAULT_IMAGE_FIT, ImageFitConfig, fit_to_manual
+from assembly_sim.manual.step_match import DEFAULT_STEP_MATCH, StepMatchConfig
 from assembly_sim.predictions_file import Prediction, write_predictions
 from model.config import RunConfig
 from model.data import Batch, collate, encoder_points, make_sample, manual_folder_name, render_hint
+from model.drawn_order import drawn_penalty
 from model.order import OrderModel, order_from_steps, predict_steps
 from model.stages import Stage
 
@@ -72,8 +76,13 @@ def infer_batch(
     models: dict[Stage, nn.Module],
     batch: Batch,
     order: str,
+    penalty: list[np.ndarray | None] | None = None,
 ) -> tuple[list[np.ndarray] | None, torch.Tensor]:
-    """Steps (per manual; None for ``order="none"``) and poses ``(B, N, 7)`` of a batch."""
+    """Steps (per manual; None for ``order="none"``) and poses ``(B, N, 7)`` of a batch.
+
+    ``penalty``: per manual, None or ``(N_b, S_b)`` taken off the order model's similarities
+    before its matching (``order="predicted"``; :mod:`model.drawn_order`).
+    """
     images = batch.float_images()
     points = encoder_points(batch.points, cfg)
     steps_list = None
@@ -89,6 +98,7 @@ def infer_batch(
             batch.step_mask,
             cfg.model.sinkhorn_iters,
             batch.extents,
+            penalty,
         )
         input_steps = torch.full_like(batch.gt_steps, -1)
         for b, s in enumerate(steps_list):
@@ -99,10 +109,29 @@ def infer_batch(
     return steps_list, poses
 
 
+def _rematched(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch,
+               penalty: np.ndarray) -> np.ndarray:
+    """The predicted steps of a one-manual ``batch`` with ``penalty`` ``(N, S)`` (see infer_batch)."""
+    return infer_batch(cfg, models, batch, "predicted", [penalty])[0][0]
+
+
 def unit_poses(poses: np.ndarray) -> np.ndarray:
     """``(N, 7)`` float64 poses with unit, w >= 0 quaternions (what the file holds)."""
     poses = np.asarray(poses, dtype=np.float64)
     return np.concatenate([poses[:, :3], P.normalize_quat(poses[:, 3:])], axis=1)
+
+
+def describe(summary: dict[str, Any]) -> str:
+    """Two lines on what :func:`predict_assemblies` did (its summary)."""
+    s = summary
+    order_fit = f"{s['order_fit_reordered']} parts given another step" if s["order_fit"] else "off"
+    image_fit = f"{s['image_fit_moved']} parts moved" if s["image_fit"] else "off"
+    return (f"{s['assemblies']} assemblies, order {s['order']}, conditioning {s['conditioning']}, "
+            f"{s['device']}; order fit: {order_fit}; image fit: {image_fit})\n"
+            f"latency per assembly: mean {s['latency_ms_mean']:.1f} ms, median "
+            f"{s['latency_ms_median']:.1f} ms, max {s['latency_ms_max']:.1f} ms (model only; reading "
+            f"inputs {s['input_ms_mean']:.1f} ms, order fit {s['order_fit_ms_mean']:.0f} ms, image fit "
+            f"{s['image_fit_ms_mean']:.0f} ms")
 
 
 def predict_dataset(
@@ -115,13 +144,14 @@ def predict_dataset(
     progress: bool = True,
     threads: int | None = None,
     image_fit: ImageFitConfig | None = DEFAULT_IMAGE_FIT,
+    order_fit: StepMatchConfig | None = DEFAULT_STEP_MATCH,
 ) -> dict[str, Any]:
     """Predict every assembly of the dataset at ``data`` and write the predictions file ``out``.
 
     Returns the summary of :func:`predict_assemblies`.
     """
     predictions, summary = predict_assemblies(
-        data, checkpoint, order, conditioning, device, progress, threads, image_fit
+        data, checkpoint, order, conditioning, device, progress, threads, image_fit, order_fit
     )
     write_predictions(out, predictions)
     return summary
@@ -136,14 +166,18 @@ def predict_assemblies(
     progress: bool = True,
     threads: int | None = None,
     image_fit: ImageFitConfig | None = DEFAULT_IMAGE_FIT,
+    order_fit: StepMatchConfig | None = DEFAULT_STEP_MATCH,
 ) -> tuple[dict[str, Prediction], dict[str, Any]]:
     """Predict every assembly of the dataset at ``data``.
 
     ``image_fit``: the settings of the fit to the manual's drawings (None: no fit; it only runs
-    with every step's image and an order). Returns the predictions by assembly id and a summary:
-    counts, latency per assembly in milliseconds (model only: order model, Hungarian matching and
-    pose model; reading the inputs and the image fit are timed apart) and the parts the image
-    fit moved.
+    with every step's image and an order). ``order_fit``: the settings of the check of the
+    predicted order against the drawings (:mod:`model.drawn_order`; None, a weight of 0, an
+    order other than ``predicted`` or a multi-part order model: none). Returns the predictions
+    by assembly id and a summary: counts, latency per assembly in milliseconds (model only:
+    order model, Hungarian matching and pose model; reading the inputs, the order fit and the
+    image fit are timed apart), the parts the image fit moved and those the order fit gave
+    another step.
     """
     from assembly_sim.datasets.opener import load_dataset
     from assembly_sim.manual import Manual
@@ -159,6 +193,9 @@ def predict_assemblies(
     check_modes(cfg, models, order, conditioning, str(checkpoint))
     if conditioning != "manual" or order == "none":
         image_fit = None  # the fit reads every step's drawing and the step of each part
+    if (conditioning != "manual" or order != "predicted" or order_fit is None or order_fit.weight == 0
+            or models[Stage.ORDER].multi_part):
+        order_fit = None
     ds = load_dataset(data, max_parts=max(cfg.model.max_parts, 64))
     if len(ds) == 0:
         raise UserError("dataset has no assemblies", data)
@@ -171,7 +208,7 @@ def predict_assemblies(
                 data,
             )
     predictions: dict[str, Prediction] = {}
-    latencies, io_times, fit_times, moved = [], [], [], 0
+    latencies, io_times, fit_times, order_times, moved, reordered = [], [], [], [], 0, 0
     bar = tqdm(ds.ids, desc="predict", unit="asm", disable=not progress)
     for assembly_id in bar:
         t0 = time.perf_counter()
@@ -189,6 +226,14 @@ def predict_assemblies(
         t2 = time.perf_counter()
         io_times.append(t1 - t0)
         latencies.append(t2 - t1)
+        if order_fit is not None:
+            penalty = drawn_penalty(cfg, models, batch, asm, manual, steps[0], order_fit,
+                                    partial(_rematched, cfg, models, batch))
+            matched = steps[0]
+            steps, poses = infer_batch(cfg, models, batch, order, [penalty])
+            reordered += int((steps[0] != matched).sum())
+            t2 = time.perf_counter()
+            order_times.append(t2 - t1 - latencies[-1])
         posed = unit_poses(poses[0, : asm.n_parts].cpu().numpy())
         if image_fit is not None:
             fit = fit_to_manual(asm, manual, posed, steps[0], image_fit)
@@ -209,4 +254,7 @@ def predict_assemblies(
         "image_fit": image_fit is not None,
         "image_fit_ms_mean": float(np.mean(fit_times) * 1e3) if fit_times else 0.0,
         "image_fit_moved": moved,
+        "order_fit": order_fit is not None,
+        "order_fit_ms_mean": float(np.mean(order_times) * 1e3) if order_times else 0.0,
+        "order_fit_reordered": reordered,
     }

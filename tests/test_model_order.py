@@ -202,3 +202,28 @@ def test_multi_part_manuals_assign_one_step_per_group():
         model, batch.points, batch.part_mask, batch.group_ids, batch.float_images(), batch.step_mask
     )[0]
     assert sorted(set(steps.tolist())) == [0, 1] and len(set(steps[1:].tolist())) == 1
+
+
+def test_a_penalty_moves_parts_to_the_steps_it_favours():
+    from assembly_sim.manual import render_manual
+    from model.data import make_sample
+    from model.order import canonical_group_steps
+    from tests.common import box_table
+
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    asm = box_table()
+    batch = collate([make_sample(asm, render_manual(asm), cfg)])
+    model = OrderModel(cfg.model).eval()
+    args = (batch.points, batch.part_mask, batch.group_ids, batch.float_images(), batch.step_mask, 0,
+            batch.extents)
+    n = asm.n_parts
+    wanted = np.roll(np.arange(n), 1)
+    penalty = np.full((n, n), 1e3)
+    penalty[np.arange(n), wanted] = 0.0
+    steps = predict_steps(model, *args, penalty=[penalty])[0]
+    assert np.array_equal(steps, canonical_group_steps(wanted, np.asarray(asm.group_ids)))
+    assert np.array_equal(predict_steps(model, *args, penalty=[None])[0], predict_steps(model, *args)[0])
+    multi = OrderModel(tiny_config(multi_part=True).model).eval()
+    with pytest.raises(ValueError, match="single-part"):
+        predict_steps(multi, *args, penalty=[penalty])

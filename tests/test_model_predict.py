@@ -82,6 +82,35 @@ def test_image_fit_moves_parts_and_keeps_the_order(trained, capsys):
     assert "image fit: off" in capsys.readouterr().out
 
 
+def _steps(order: list[int]) -> np.ndarray:
+    steps = np.empty(len(order), dtype=np.int64)
+    steps[np.asarray(order)] = np.arange(len(order))
+    return steps
+
+
+def test_the_order_fit_checks_the_predicted_steps_against_the_drawings(trained, capsys):
+    data, ckpt, root = trained
+    checked = predict_dataset(data, ckpt, root / "checked.json", order="predicted", progress=False)
+    plain = predict_dataset(data, ckpt, root / "plain.json", order="predicted", progress=False,
+                            order_fit=None)
+    assert checked["order_fit"] and not plain["order_fit"] and plain["order_fit_reordered"] == 0
+    a, b = json.loads((root / "checked.json").read_text()), json.loads((root / "plain.json").read_text())
+    ds = load_dataset(data)
+    changed, right = 0, {"checked": 0, "plain": 0}
+    for asm in ds:
+        steps_a, steps_b = _steps(a[asm.id]["order"]), _steps(b[asm.id]["order"])
+        changed += int((steps_a != steps_b).sum())
+        truth = _steps(list(asm.order))
+        right["checked"] += int((steps_a == truth).sum())
+        right["plain"] += int((steps_b == truth).sum())
+    assert changed == checked["order_fit_reordered"] > 0
+    assert right["checked"] > right["plain"], right  # the drawings put more parts in their own step
+    assert not predict_dataset(data, ckpt, root / "gt.json", order="gt", progress=False)["order_fit"]
+    assert main(["predict", str(data), "--checkpoint", str(ckpt), "--out", str(root / "unchecked.json"),
+                 "--order", "predicted", "--no-order-fit", "--no-progress"]) == 0
+    assert "order fit: off" in capsys.readouterr().out
+
+
 def test_predict_user_errors(trained, tmp_path, capsys):
     data, ckpt, root = trained
     args = [

@@ -159,6 +159,14 @@ def best_shift(predicted: np.ndarray, manual: np.ndarray,
     return before, float(found[k]), fine[k]
 
 
+def new_ink(manual: Manual) -> np.ndarray:
+    """``(S, H, W)`` bool: the line pixels each step's image has that the image before has not."""
+    lines = manual.images < INK
+    out = lines.copy()
+    out[1:] &= ~lines[:-1]
+    return out
+
+
 def manual_style(manual: Manual) -> LineStyle:
     """The line style the manual was drawn with (its metadata), or the default."""
     style = manual.metadata.get("style") or {}
@@ -166,7 +174,7 @@ def manual_style(manual: Manual) -> LineStyle:
     return LineStyle(**fields) if fields else DEFAULT_STYLE
 
 
-def _lines(comp: Compositor, style: LineStyle) -> np.ndarray:
+def line_pixels(comp: Compositor, style: LineStyle) -> np.ndarray:
     """``(H, W)`` bool: the line pixels of ``comp`` at the output resolution."""
     return downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
 
@@ -212,7 +220,7 @@ def _better_pose(trials: Iterable[np.ndarray], match: tuple, base: Compositor, a
         comp, trial = base.copy(), drawn.copy()
         trial[i] = pose
         _add(comp, assembly, [i], trial, fine, style)
-        lines = _lines(comp, style)
+        lines = line_pixels(comp, style)
         trial_new = lines & ~shown
         if trial_new.sum() < MIN_INK:
             continue
@@ -259,6 +267,7 @@ def fit_to_manual(
     drawn = poses.copy()
     views: dict[int, tuple[Compositor, int]] = {}  # per view: its compositor, the steps it holds
     previous = np.zeros((manual.images.shape[1], manual.images.shape[2]), dtype=bool)
+    ink = new_ink(manual)
     for k in range(manual.n_steps):
         parts = [int(i) for i in np.flatnonzero(part_steps == k)]
         view, camera = manual.views[k], manual.cameras[k]
@@ -268,17 +277,16 @@ def fit_to_manual(
         earlier = sorted((int(i) for i in np.flatnonzero((part_steps >= done) & (part_steps < k))),
                          key=lambda i: (part_steps[i], i))
         _add(comp, assembly, earlier, drawn, fine, style)
-        page = manual.images[k] < INK
-        manual_new = page & ~(manual.images[k - 1] < INK) if k else page
+        manual_new = ink[k]
         shown = previous  # the previous step's image
         if len(parts) != 1:
             _add(comp, assembly, parts, drawn, fine, style)
-            views[view], previous = (comp, k + 1), _lines(comp, style)
+            views[view], previous = (comp, k + 1), line_pixels(comp, style)
             continue
         i = parts[0]
         base = comp.copy()  # this view before part i, for its turned and tilted trials
         _add(comp, assembly, [i], drawn, fine, style)
-        views[view], previous = (comp, k + 1), _lines(comp, style)
+        views[view], previous = (comp, k + 1), line_pixels(comp, style)
         new = previous & ~shown
         if new.sum() < MIN_INK or manual_new.sum() < MIN_INK:
             continue
