@@ -4,7 +4,7 @@
 2. For every part and every step, the pose model predicts the part's pose as if it were added in
    that step, the other parts keeping their matched steps (:func:`candidate_poses`).
 3. Each part is drawn alone at each of those poses and compared with the lines each step adds
-   (:func:`assembly_sim.manual.step_match.step_costs`).
+   (:class:`assembly_sim.manual.step_match.StepMatcher`).
 4. The matching is done again with the weighted costs subtracted from the similarities
    (:func:`drawn_penalty`; a part it would move is first tried in its square turns at both
    steps); the poses are then predicted for the new steps.
@@ -23,7 +23,7 @@ from torch import nn
 
 from assembly_sim.assembly import Assembly
 from assembly_sim.manual.manual import Manual
-from assembly_sim.manual.step_match import StepMatchConfig, step_costs, turned_cost
+from assembly_sim.manual.step_match import StepMatchConfig, StepMatcher
 from model.config import RunConfig
 from model.data import Batch, encoder_points
 from model.stages import Stage
@@ -39,8 +39,9 @@ def candidate_poses(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch
         steps: ``(N,)`` the matched step of each part (what the other parts keep).
     """
     n, s = int(batch.part_mask[0].sum()), int(batch.step_mask[0].sum())
-    points = encoder_points(batch.points, cfg)
-    images = batch.float_images()
+    model = models[Stage.POSE]
+    encoding = model.encode(encoder_points(batch.points, cfg), batch.part_mask, batch.float_images(),
+                            batch.step_mask).expand(s)
 
     def tiled(t: torch.Tensor) -> torch.Tensor:
         return t.expand(s, *t.shape[1:])
@@ -51,9 +52,8 @@ def candidate_poses(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch
     for i in range(n):
         trial = base.clone()
         trial[:, i] = torch.arange(s)
-        poses = models[Stage.POSE](tiled(points), tiled(batch.part_mask), tiled(images),
-                                   tiled(batch.step_mask), trial.to(batch.gt_steps.device),
-                                   tiled(batch.instance))
+        poses = model.decode(encoding, tiled(batch.part_mask), tiled(batch.step_mask),
+                             trial.to(batch.gt_steps.device), tiled(batch.instance))
         out[i] = poses[:, i].double().cpu().numpy()
     out[..., 3:] /= np.linalg.norm(out[..., 3:], axis=-1, keepdims=True)
     return out
@@ -70,8 +70,9 @@ def drawn_penalty(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch, 
     its square turns, at both steps, and the matching redone (``config.turn_rounds`` times at
     most): the pose network turns some parts, which the image fit undoes later.
     """
+    matcher = StepMatcher(assembly, manual, config)
     poses = candidate_poses(cfg, models, batch, steps)
-    costs = step_costs(assembly, manual, poses, config)
+    costs = matcher.costs(poses)
     turned = np.zeros(costs.shape, dtype=bool)
     for _ in range(config.turn_rounds):
         moved = match(config.weight * costs)
@@ -80,6 +81,6 @@ def drawn_penalty(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch, 
         if not pairs:
             break
         for i, k in pairs:
-            costs[i, k] = turned_cost(assembly, manual, i, poses[i, k], k, config)
+            costs[i, k] = matcher.turned_cost(i, poses[i, k], k)
             turned[i, k] = True
     return config.weight * costs

@@ -18,6 +18,8 @@ enters the model: the decoder is then permutation-equivariant in the parts.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -145,6 +147,26 @@ class PoseHead(nn.Module):
         return torch.cat([y[..., :3], quat], dim=-1)
 
 
+@dataclass
+class PoseEncoding:
+    """The pose network's encoded inputs (:meth:`PoseModel.encode`).
+
+    Attributes:
+        parts: ``(B, N, D)`` part features.
+        tokens: ``(B, S, K, D)`` the steps' patch tokens.
+        keep: ``(B, S, K)`` bool, the patches holding a line (None unless empty patches are dropped).
+    """
+
+    parts: torch.Tensor
+    tokens: torch.Tensor
+    keep: torch.Tensor | None
+
+    def expand(self, b: int) -> PoseEncoding:
+        """This one-assembly encoding (``B = 1``) repeated ``b`` times (no copy)."""
+        return PoseEncoding(*(None if t is None else t.expand(b, *t.shape[1:])
+                              for t in (self.parts, self.tokens, self.keep)))
+
+
 class PoseModel(nn.Module):
     """Manual-PA's pose network: parts attend to themselves and to the steps' patch tokens."""
 
@@ -181,9 +203,23 @@ class PoseModel(nn.Module):
             part_steps: ``(B, N)`` step of each part (needed when ``use_pe``).
             instance: ``(B, N)`` index of each part inside its group (needed with instance encoding).
         """
+        return self.decode(self.encode(points, part_mask, images, step_mask), part_mask, step_mask,
+                           part_steps, instance)
+
+    def encode(self, points: torch.Tensor, part_mask: torch.Tensor, images: torch.Tensor,
+               step_mask: torch.Tensor) -> PoseEncoding:
+        """The encoders' half of :meth:`forward` (same arguments): what does not depend on the
+        steps given to the parts, so several step assignments can share it (``model.drawn_order``)."""
+        keep = self.step_encoder.occupancy(images, step_mask) if self.cfg.drop_empty_patches else None
+        return PoseEncoding(encode_parts(self.part_encoder, points, part_mask),
+                            self.step_encoder(images, step_mask), keep)
+
+    def decode(self, encoding: PoseEncoding, part_mask: torch.Tensor, step_mask: torch.Tensor,
+               part_steps: torch.Tensor | None = None, instance: torch.Tensor | None = None) -> torch.Tensor:
+        """The decoder's half of :meth:`forward`: poses ``(B, N, 7)`` from ``encoding`` (batch
+        ``B``) and the other arguments of :meth:`forward`."""
         cfg = self.cfg
-        x = encode_parts(self.part_encoder, points, part_mask)
-        tokens = self.step_encoder(images, step_mask)  # (B, S, K, D)
+        x, tokens = encoding.parts, encoding.tokens
         b, s, k, d = tokens.shape
         rope = None
         if cfg.use_pe:
@@ -203,8 +239,7 @@ class PoseModel(nn.Module):
         memory_mask = step_mask[:, :, None].expand(b, s, k).reshape(b, s * k)
         token_step = torch.arange(s, device=tokens.device).repeat_interleave(k).expand(b, s * k)
         if cfg.drop_empty_patches:
-            keep = self.step_encoder.occupancy(images, step_mask).view(b, s * k)
-            memory, memory_mask, index = keep_tokens(memory, keep)
+            memory, memory_mask, index = keep_tokens(memory, encoding.keep.reshape(b, s * k))
             token_step = torch.gather(token_step, 1, index)
         same_step = None
         if cfg.use_pe and cfg.step_attention_bias:

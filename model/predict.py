@@ -19,7 +19,6 @@ given a square turn or a tilt, or slid in the image plane, onto the lines its st
 from __future__ import annotations
 
 import time
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +70,20 @@ def check_modes(
 
 
 @torch.no_grad()
+def predicted_steps(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch,
+                    penalty: list[np.ndarray | None] | None = None) -> list[np.ndarray]:
+    """The order model's step of every part, per manual of ``batch`` (``(N_b,)`` arrays).
+
+    ``penalty``: per manual, None or ``(N_b, S_b)`` taken off the order model's similarities
+    before its matching (:mod:`model.drawn_order`).
+    """
+    order_model: OrderModel = models[Stage.ORDER]
+    return predict_steps(order_model, encoder_points(batch.points, cfg), batch.part_mask, batch.group_ids,
+                         batch.float_images(), batch.step_mask, cfg.model.sinkhorn_iters, batch.extents,
+                         penalty)
+
+
+@torch.no_grad()
 def infer_batch(
     cfg: RunConfig,
     models: dict[Stage, nn.Module],
@@ -80,39 +93,20 @@ def infer_batch(
 ) -> tuple[list[np.ndarray] | None, torch.Tensor]:
     """Steps (per manual; None for ``order="none"``) and poses ``(B, N, 7)`` of a batch.
 
-    ``penalty``: per manual, None or ``(N_b, S_b)`` taken off the order model's similarities
-    before its matching (``order="predicted"``; :mod:`model.drawn_order`).
+    ``penalty``: as for :func:`predicted_steps` (``order="predicted"``).
     """
-    images = batch.float_images()
-    points = encoder_points(batch.points, cfg)
     steps_list = None
     input_steps = batch.gt_steps
     if order == "predicted":
-        order_model: OrderModel = models[Stage.ORDER]
-        steps_list = predict_steps(
-            order_model,
-            points,
-            batch.part_mask,
-            batch.group_ids,
-            images,
-            batch.step_mask,
-            cfg.model.sinkhorn_iters,
-            batch.extents,
-            penalty,
-        )
+        steps_list = predicted_steps(cfg, models, batch, penalty)
         input_steps = torch.full_like(batch.gt_steps, -1)
         for b, s in enumerate(steps_list):
             input_steps[b, : len(s)] = torch.as_tensor(s, device=input_steps.device)
     elif order == "gt":
         steps_list = [batch.gt_steps[b, :n].cpu().numpy() for b, n in enumerate(batch.n_parts)]
-    poses = models[Stage.POSE](points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance)
+    poses = models[Stage.POSE](encoder_points(batch.points, cfg), batch.part_mask, batch.float_images(),
+                               batch.step_mask, input_steps, batch.instance)
     return steps_list, poses
-
-
-def _rematched(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch,
-               penalty: np.ndarray) -> np.ndarray:
-    """The predicted steps of a one-manual ``batch`` with ``penalty`` ``(N, S)`` (see infer_batch)."""
-    return infer_batch(cfg, models, batch, "predicted", [penalty])[0][0]
 
 
 def unit_poses(poses: np.ndarray) -> np.ndarray:
@@ -228,7 +222,7 @@ def predict_assemblies(
         latencies.append(t2 - t1)
         if order_fit is not None:
             penalty = drawn_penalty(cfg, models, batch, asm, manual, steps[0], order_fit,
-                                    partial(_rematched, cfg, models, batch))
+                                    lambda pen, b=batch: predicted_steps(cfg, models, b, [pen])[0])
             matched = steps[0]
             steps, poses = infer_batch(cfg, models, batch, order, [penalty])
             reordered += int((steps[0] != matched).sum())

@@ -8,7 +8,7 @@ from scipy.optimize import linear_sum_assignment
 
 from assembly_sim.datasets.procedural import generate
 from assembly_sim.manual import render_manual
-from assembly_sim.manual.step_match import StepMatchConfig, step_costs
+from assembly_sim.manual.step_match import StepMatchConfig, StepMatcher
 
 
 def _true_steps(manual) -> np.ndarray:
@@ -25,7 +25,7 @@ def test_parts_at_their_true_poses_match_their_own_steps(category, seed):
     truth = _true_steps(manual)
     # Every part at its true pose whichever step it is tried in: the drawings alone must then
     # say which step adds it (up to equivalent parts, which draw alike).
-    costs = step_costs(asm, manual, np.repeat(asm.poses[:, None], manual.n_steps, axis=1))
+    costs = StepMatcher(asm, manual).costs(np.repeat(asm.poses[:, None], manual.n_steps, axis=1))
     assert costs.shape == (asm.n_parts, manual.n_steps)
     assert np.all(costs[np.arange(asm.n_parts), truth] < 1.0)
     rows, cols = linear_sum_assignment(costs)
@@ -43,9 +43,10 @@ def test_a_part_out_of_view_costs_the_most():
     manual = render_manual(asm)
     poses = np.repeat(asm.poses[:, None], manual.n_steps, axis=1)
     cfg = StepMatchConfig()
-    before = step_costs(asm, manual, poses, cfg)
+    matcher = StepMatcher(asm, manual, cfg)
+    before = matcher.costs(poses)
     poses[0, :, :3] += 100.0  # out of every step's view
-    costs = step_costs(asm, manual, poses, cfg)
+    costs = matcher.costs(poses)
     assert np.all(costs[0] == 2 * cfg.shift.truncate_px) and before[0].min() < 1.0
     assert np.array_equal(costs[1:], before[1:])  # each part is drawn alone
 
@@ -54,14 +55,13 @@ def test_bad_input_is_refused():
     asm = generate("table", seed=1)
     manual = render_manual(asm)
     with pytest.raises(ValueError, match="poses"):
-        step_costs(asm, manual, asm.poses)
+        StepMatcher(asm, manual).costs(asm.poses)
     with pytest.raises(ValueError, match="weight"):
         StepMatchConfig(weight=-1.0)
 
 
 def test_a_part_given_a_square_turn_matches_again_in_its_turns():
     from assembly_sim import pose as P
-    from assembly_sim.manual.step_match import turned_cost
 
     asm = generate("chair", seed=3)
     manual = render_manual(asm)
@@ -74,5 +74,6 @@ def test_a_part_given_a_square_turn_matches_again_in_its_turns():
     turned = np.r_[pose[:3], P.matrix_to_quat(P.quat_to_matrix(pose[3:]) @ P.CUBE_ROTATIONS[1])]
     poses = np.repeat(asm.poses[:, None], manual.n_steps, axis=1)
     poses[i, k] = turned
-    assert step_costs(asm, manual, poses)[i, k] > 1.0  # the turn draws another outline ...
-    assert turned_cost(asm, manual, i, turned, k) < 1.0  # ... and one of its turns is the part's own
+    matcher = StepMatcher(asm, manual)
+    assert matcher.costs(poses)[i, k] > 1.0  # the turn draws another outline ...
+    assert matcher.turned_cost(i, turned, k) < 1.0  # ... and one of its turns is the part's own

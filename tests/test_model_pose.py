@@ -111,6 +111,31 @@ def test_step_encodings_change_the_prediction():
     assert float((a - b).abs().max()) > 1e-4
 
 
+@pytest.mark.parametrize("drop_empty", [False, True])
+@torch.no_grad()
+def test_one_encoding_serves_many_step_assignments(drop_empty):
+    """What the order fit does: encode a manual once, decode it with several assignments of
+    steps to parts (batch-expanded), as the whole network would for each."""
+    torch.manual_seed(0)
+    cfg = tiny_config(drop_empty_patches=drop_empty)
+    model = PoseModel(cfg.model).eval()
+    sample = synthetic_samples([6], cfg, seed=4)[0]
+    batch = collate([sample])
+    encoding = model.encode(batch.points, batch.part_mask, batch.float_images(), batch.step_mask)
+    trials = torch.stack([batch.input_steps[0], batch.input_steps[0].flip(0), batch.input_steps[0] * 0])
+
+    def tiled(t: torch.Tensor) -> torch.Tensor:
+        return t.expand(3, *t.shape[1:])
+
+    shared = model.decode(encoding.expand(3), tiled(batch.part_mask), tiled(batch.step_mask), trials,
+                          tiled(batch.instance))
+    for k in range(3):
+        alone = model(batch.points, batch.part_mask, batch.float_images(), batch.step_mask, trials[k:k + 1],
+                      batch.instance)
+        assert_close(shared[k:k + 1], alone, atol=1e-5)
+    assert float((shared[0] - shared[1]).abs().max()) > 1e-4  # the assignments differ
+
+
 def test_dropping_empty_tokens_equals_masking_them():
     torch.manual_seed(0)
     memory = torch.randn(3, 10, 8)

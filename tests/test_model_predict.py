@@ -58,7 +58,7 @@ def test_predictions_file_follows_the_contract(trained, capsys):
 
 def test_gt_order_mode_outputs_the_manual_order(trained):
     data, ckpt, root = trained
-    summary = predict_dataset(data, ckpt, root / "gt.json", order="gt", progress=False)
+    summary = predict_dataset(data, ckpt, root / "gt.json", order="gt", progress=False, image_fit=None)
     assert summary["order"] == "gt" and summary["latency_ms_mean"] > 0
     preds = json.loads((root / "gt.json").read_text())
     for asm in load_dataset(data):
@@ -90,9 +90,11 @@ def _steps(order: list[int]) -> np.ndarray:
 
 def test_the_order_fit_checks_the_predicted_steps_against_the_drawings(trained, capsys):
     data, ckpt, root = trained
-    checked = predict_dataset(data, ckpt, root / "checked.json", order="predicted", progress=False)
+    # Without the image fit, which moves parts after the steps are fixed (its own test).
+    checked = predict_dataset(data, ckpt, root / "checked.json", order="predicted", progress=False,
+                              image_fit=None)
     plain = predict_dataset(data, ckpt, root / "plain.json", order="predicted", progress=False,
-                            order_fit=None)
+                            order_fit=None, image_fit=None)
     assert checked["order_fit"] and not plain["order_fit"] and plain["order_fit_reordered"] == 0
     a, b = json.loads((root / "checked.json").read_text()), json.loads((root / "plain.json").read_text())
     ds = load_dataset(data)
@@ -105,9 +107,10 @@ def test_the_order_fit_checks_the_predicted_steps_against_the_drawings(trained, 
         right["plain"] += int((steps_b == truth).sum())
     assert changed == checked["order_fit_reordered"] > 0
     assert right["checked"] > right["plain"], right  # the drawings put more parts in their own step
-    assert not predict_dataset(data, ckpt, root / "gt.json", order="gt", progress=False)["order_fit"]
+    assert not predict_dataset(data, ckpt, root / "gt.json", order="gt", progress=False,
+                               image_fit=None)["order_fit"]
     assert main(["predict", str(data), "--checkpoint", str(ckpt), "--out", str(root / "unchecked.json"),
-                 "--order", "predicted", "--no-order-fit", "--no-progress"]) == 0
+                 "--order", "predicted", "--no-order-fit", "--no-image-fit", "--no-progress"]) == 0
     assert "order fit: off" in capsys.readouterr().out
 
 

@@ -189,8 +189,9 @@ def _add(comp: Compositor, assembly: Assembly, parts: list[int], poses: np.ndarr
             comp.add(layer, i)
 
 
-def _turns(pose: np.ndarray) -> Iterator[np.ndarray]:
-    """``pose`` ``(7,)`` in the 23 other square turns of the part's axes."""
+def square_turns(pose: np.ndarray) -> Iterator[np.ndarray]:
+    """``pose`` ``(7,)`` in the 23 other square turns of the part's axes (about its canonical
+    origin)."""
     rot = P.quat_to_matrix(pose[3:])
     for turn in P.CUBE_ROTATIONS[1:]:
         yield np.r_[pose[:3], P.matrix_to_quat(rot @ turn)]
@@ -296,7 +297,7 @@ def fit_to_manual(
         for changed in (turned, tilted):
             if min(match[:2]) <= cfg.turn_px:
                 break
-            trials = (_turns(poses[i]) if changed is turned else
+            trials = (square_turns(poses[i]) if changed is turned else
                       _tilts(poses[i], assembly.world_vertices(i, poses).mean(axis=0), cfg.tilt_deg))
             better = _better_pose(trials, match, base, assembly, i, drawn, fine, style, shown,
                                   manual_new, cfg)

@@ -5,10 +5,11 @@ one puts 28% of the parts in a wrong step (counted up to equivalent parts), agai
 procedural furniture, and a wrong step costs that part its pose too. The drawings say more: a
 step's *new ink* (line pixels that were paper the step before) is the outline of the part it
 adds. So each part is drawn alone at the pose it would take in each step, from that step's
-camera, and compared with the step's new ink (:func:`~assembly_sim.manual.image_fit.best_shift`:
-mean truncated line distances both ways, at the best image shift, since the pose network places
-parts better in shape than in position). The costs, weighted, are subtracted from the order
-model's similarities before its Hungarian matching (``model.predict``).
+camera, and compared with the step's new ink (:class:`StepMatcher`, by
+:func:`~assembly_sim.manual.image_fit.best_shift`: mean truncated line distances both ways, at the
+best image shift, since the pose network places parts better in shape than in position). The
+costs, weighted, are subtracted from the order model's similarities before its Hungarian matching
+(``model.predict``).
 
 A part drawn alone also shows the lines its step hides behind earlier parts; the truncation
 bounds what each of them costs. Only the images and cameras of the manual are read, never its
@@ -31,6 +32,7 @@ from assembly_sim.manual.image_fit import (
     line_pixels,
     manual_style,
     new_ink,
+    square_turns,
 )
 from assembly_sim.manual.lines import Compositor, part_layer, supersampled
 from assembly_sim.manual.manual import Manual
@@ -49,7 +51,7 @@ class StepMatchConfig:
             ``coarse_px`` and ``truncate_px``).
         turn_rounds: how often the matching is redone after the parts it would move were tried
             in their square turns, at the step they had and the step they would get
-            (:func:`turned_cost`; 0: never).
+            (:meth:`StepMatcher.turned_cost`; 0: never).
     """
 
     weight: float = 0.5
@@ -66,50 +68,50 @@ class StepMatchConfig:
 DEFAULT_STEP_MATCH = StepMatchConfig()
 
 
-def _cost(assembly: Assembly, manual: Manual, i: int, pose: np.ndarray, k: int, ink: np.ndarray,
-          config: StepMatchConfig) -> float:
-    """Part ``i`` drawn alone at ``pose`` ``(7,)`` from step ``k``'s camera against ``ink``
-    ``(H, W)``, the step's new ink."""
-    style = manual_style(manual)
-    fine = supersampled(manual.cameras[k], int(style.supersample))
-    comp = Compositor(fine.height, fine.width)
-    part = assembly.parts[i]
-    comp.add(part_layer(P.apply_pose(pose, part.vertices), part.faces, fine, style), i)
-    lines = line_pixels(comp, style)
-    if lines.sum() < MIN_INK or ink.sum() < MIN_INK:
-        return 2.0 * config.shift.truncate_px
-    return min(best_shift(lines, ink, config.shift)[:2])
-
-
-def step_costs(assembly: Assembly, manual: Manual, poses: np.ndarray,
-               config: StepMatchConfig = DEFAULT_STEP_MATCH) -> np.ndarray:
-    """How well each part, drawn alone at its pose for each step, matches that step's new ink.
+class StepMatcher:
+    """The drawings of one manual, read once, against which parts posed for its steps are matched.
 
     Args:
         assembly: the parts (their meshes; ground-truth poses are not read).
         manual: the step images and cameras.
-        poses: ``(N, S, 7)`` the pose of part ``i`` if it were added in step ``s``.
         config: the settings.
-    Returns:
-        ``(N, S)`` match costs in pixels, lower is better. A pair where the part or the step
-        draws fewer than ``MIN_INK`` line pixels costs twice the truncation (the most a match
-        can cost): a part hidden or out of view cannot be told apart there.
     """
-    n, s = assembly.n_parts, manual.n_steps
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.shape != (n, s, 7):
-        raise ValueError(f"expected ({n}, {s}, 7) poses, got {poses.shape}")
-    ink = new_ink(manual)
-    return np.array([[_cost(assembly, manual, i, poses[i, k], k, ink[k], config) for k in range(s)]
-                     for i in range(n)])
 
+    def __init__(self, assembly: Assembly, manual: Manual, config: StepMatchConfig = DEFAULT_STEP_MATCH):
+        self.assembly, self.manual, self.config = assembly, manual, config
+        self._style = manual_style(manual)
+        self._ink = new_ink(manual)
 
-def turned_cost(assembly: Assembly, manual: Manual, i: int, pose: np.ndarray, k: int,
-                config: StepMatchConfig = DEFAULT_STEP_MATCH) -> float:
-    """The best match cost of part ``i`` at ``pose`` ``(7,)`` in step ``k`` over the 24 square
-    turns of its axes (about its canonical origin): the pose network may turn a part a quarter
-    or half turn, which the image fit would undo, and that must not count against the step."""
-    ink = new_ink(manual)[k]
-    rot = P.quat_to_matrix(pose[3:])
-    return min(_cost(assembly, manual, i, np.r_[pose[:3], P.matrix_to_quat(rot @ turn)], k, ink, config)
-               for turn in P.CUBE_ROTATIONS)
+    def cost(self, i: int, pose: np.ndarray, k: int) -> float:
+        """Part ``i`` drawn alone at ``pose`` ``(7,)`` from step ``k``'s camera against the step's
+        new ink, in pixels (see :meth:`costs`)."""
+        fine = supersampled(self.manual.cameras[k], int(self._style.supersample))
+        comp = Compositor(fine.height, fine.width)
+        part = self.assembly.parts[i]
+        comp.add(part_layer(P.apply_pose(pose, part.vertices), part.faces, fine, self._style), i)
+        lines, ink = line_pixels(comp, self._style), self._ink[k]
+        if lines.sum() < MIN_INK or ink.sum() < MIN_INK:
+            return 2.0 * self.config.shift.truncate_px
+        return min(best_shift(lines, ink, self.config.shift)[:2])
+
+    def costs(self, poses: np.ndarray) -> np.ndarray:
+        """How well each part, drawn alone at its pose for each step, matches that step's new ink.
+
+        Args:
+            poses: ``(N, S, 7)`` the pose of part ``i`` if it were added in step ``s``.
+        Returns:
+            ``(N, S)`` match costs in pixels, lower is better. A pair where the part or the step
+            draws fewer than ``MIN_INK`` line pixels costs twice the truncation (the most a match
+            can cost): a part hidden or out of view cannot be told apart there.
+        """
+        n, s = self.assembly.n_parts, self.manual.n_steps
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.shape != (n, s, 7):
+            raise ValueError(f"expected ({n}, {s}, 7) poses, got {poses.shape}")
+        return np.array([[self.cost(i, poses[i, k], k) for k in range(s)] for i in range(n)])
+
+    def turned_cost(self, i: int, pose: np.ndarray, k: int) -> float:
+        """The best :meth:`cost` of part ``i`` at ``pose`` ``(7,)`` in step ``k`` over the 24 square
+        turns of its axes: the pose network may turn a part a quarter or half turn, which the
+        image fit would undo, and that must not count against the step."""
+        return min(self.cost(i, trial, k) for trial in (pose, *square_turns(pose)))
