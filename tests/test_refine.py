@@ -20,7 +20,8 @@ from assembly_sim.physics.config import PhysicsConfig
 from assembly_sim.physics.judge import Judge, assembly_surfaces
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine import RefineConfig, refine_poses
-from assembly_sim.refine.refinement import candidate_rank, keep_refinement, part_moves, relax, thinned
+from assembly_sim.refine.ranking import candidate_rank, keep_refinement
+from assembly_sim.refine.refinement import part_moves, relax, thinned
 from assembly_sim.refine.solver import reach
 from tests.common import box_table, boxes_assembly
 
@@ -346,3 +347,36 @@ def test_bad_input_is_refused():
         RefineConfig(rounds=0)
     with pytest.raises(ValueError, match="touching_joint_depth"):
         RefineConfig(touching_joint_depth=-0.01)
+
+
+def test_a_forgiven_overlap_is_taken_out_by_the_least_move():
+    """Judged alone, a pair within the joint allowance is forgiven, but the ground truth may
+    not have that joint: the last step takes it out, moving the smaller part as little as it
+    can, and keeps the parts in contact."""
+    from assembly_sim.refine.clearing import clear
+
+    cfg = RefineConfig()
+    judge = Judge(cfg.physics)  # judged alone, the joint allowance applies
+    asm = _block_and_cube()
+    surfaces = assembly_surfaces(asm)
+    sunk = _moved(asm.poses, 1, -0.012)  # resting on the block, 1.2 cm into it
+    v = judge.judge_parts(surfaces, sunk)
+    assert v.plausible and v.interpenetrating_pairs == [[0, 1]]
+    poses, after = clear(surfaces, sunk, sunk, v, judge, cfg)
+    assert after.plausible and after.interpenetrating_pairs == []
+    assert 0.006 < poses[1, 2] - sunk[1, 2] <= 0.012 and np.array_equal(poses[0], sunk[0])
+    short = clear(surfaces, sunk, sunk, v, judge, RefineConfig(clear_move=0.004))  # 0.007 needed
+    assert short[0] is sunk and short[1] is v
+    # Off the floor, held only by its joint in the block's side: out, and still held.
+    block, cube = ((0.5, 0.5, 0.4), (0, 0, 0.2)), ((0.2, 0.2, 0.2), (0.35, 0, 0.2))
+    side = boxes_assembly("block_side_cube", "storage", [[block], [cube]], ["block", "cube"])
+    surfaces = assembly_surfaces(side)
+    hung = side.poses.copy()
+    hung[1, 0] -= 0.012
+    v = judge.judge_parts(surfaces, hung)
+    assert v.plausible and v.interpenetrating_pairs == [[0, 1]] and 1 not in v.ground_parts
+    poses, after = clear(surfaces, hung, hung, v, judge, cfg)
+    assert after.plausible and after.interpenetrating_pairs == [] and after.connected
+    assert 0.006 < poses[1, 0] - hung[1, 0] <= 0.012
+    with pytest.raises(ValueError, match="clear_move"):
+        RefineConfig(clear_move=-1)

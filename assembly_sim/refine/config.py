@@ -99,6 +99,12 @@ class RefineConfig:
         relax_passes: relaxing goes over the parts again while a pass puts one back, at most
             this many passes (a part put back can make room for another; each pass may let an
             overlap deepen by ``depth_tolerance``).
+        clear_move: a refinement that ends plausible but holds pairs the judge forgives as
+            joints (judged alone, within ``joint_depth``) has each taken out by moving one of
+            its parts at most this far, where the verdict stays plausible
+            (:mod:`~assembly_sim.refine.clearing`; 0: not tried). The generator's furniture,
+            refined with no allowance, never has such pairs. On the 26 real products with
+            ``noisy:0.01``: plausible against the ground truth 0.654 -> 0.731.
         sample_spacing: the refinement measures each part at about one surface sample per
             this squared of area (the judge's own samples, thinned; the judge's spacing is
             0.008): fewer samples, faster refinement. The verdicts use every sample.
@@ -143,6 +149,7 @@ class RefineConfig:
     close_price: float = 0.1
     relax_move: float = 0.003
     relax_passes: int = 6
+    clear_move: float = 0.02
     sample_spacing: float = 0.016
     physics: PhysicsConfig = field(default_factory=_static_judge)
     touching_joint_depth: float | None = 0.0
@@ -157,8 +164,8 @@ class RefineConfig:
                 raise ValueError(f"{name} must be positive, got {value}")
         if not self.clearance < self.keep < min(self.physics.contact_distance, self.capture):
             raise ValueError("expected clearance < keep < the contact distance and the capture distance")
-        if self.relax_move < 0:
-            raise ValueError(f"relax_move must not be negative, got {self.relax_move}")
+        if self.relax_move < 0 or self.clear_move < 0:
+            raise ValueError("relax_move and clear_move must not be negative")
         if self.wide_translation < self.max_translation or self.wide_rotation_deg < self.max_rotation_deg:
             raise ValueError("the wide bounds must be at least max_translation and max_rotation_deg")
         if self.relax_passes < 1:

@@ -32,12 +32,15 @@ How:
    with wider bounds (``RefineConfig.wide_translation``, ``wide_rotation_deg``); their
    candidates count only when one is plausible and clear.
 
-The best candidate (:func:`candidate_rank`, then the one that moved the parts' surfaces least
-from the prediction) is kept when it rates better than the prediction and is plausible or
-clear of interpenetration (:func:`keep_refinement`), so the refinement never returns poses the
-judge rates worse. The parts it moved are then put back towards their predictions as far as
-the judge allows (:func:`relax`): a refinement moves no part farther than the verdict needs. A
-prediction already plausible and clear of interpenetration is left as it is.
+The best candidate (:func:`~assembly_sim.refine.ranking.candidate_rank`, then the one that moved
+the parts' surfaces least from the prediction) is kept when it rates better than the prediction
+and is plausible or clear of interpenetration (:func:`~assembly_sim.refine.ranking.keep_refinement`),
+so the refinement never returns poses the judge rates worse. The parts it moved are then put back
+towards their predictions as far as the judge allows (:func:`relax`): a refinement moves no part
+farther than the verdict needs. When the result (or the prediction kept) is plausible but holds
+pairs the judge forgives as joints, each is taken out by a last short move where the verdict
+allows (:func:`~assembly_sim.refine.clearing.clear`). A prediction already plausible and clear of
+interpenetration is left as it is.
 
 The result is deterministic: the same inputs give the same poses, bit for bit.
 """
@@ -57,8 +60,10 @@ from assembly_sim.physics.surface import PartSurface
 from assembly_sim.physics.surface_query import PairCache
 from assembly_sim.physics.verdict import Verdict
 from assembly_sim.refine.alignment import square_rotations
+from assembly_sim.refine.clearing import clear
 from assembly_sim.refine.config import RefineConfig
 from assembly_sim.refine.projection import project
+from assembly_sim.refine.ranking import candidate_rank, keep_refinement, rank_before_statics, verdict_rank
 from assembly_sim.refine.solver import radius, reach, solve
 
 if TYPE_CHECKING:
@@ -109,28 +114,6 @@ class Refinement:
         }
 
 
-def verdict_rank(v: Verdict) -> tuple[bool, bool, bool]:
-    """What a refinement must improve: (plausible with no interpenetrating pair at all,
-    plausible, no interpenetrating pair); larger is better."""
-    clear = not v.interpenetrating_pairs
-    return (bool(v.plausible) and clear, bool(v.plausible), clear)
-
-
-def candidate_rank(v: Verdict) -> tuple:
-    """Which of several refinements is better: :func:`verdict_rank`, then the fewer overlapping
-    pairs (the joint allowance of a judge without ground truth forgives overlaps that an
-    evaluation against the ground truth may not)."""
-    return (*verdict_rank(v), -len(v.interpenetrating_pairs))
-
-
-def rank_before_statics(v: Verdict) -> tuple:
-    """The best :func:`candidate_rank` that a verdict judged up to its contact graph (a
-    ``Judge.judge_parts`` screen) can end with: the stability checks can only take plausible
-    away."""
-    may = bool(not v.new_interpenetrating_pairs and v.connected and v.rooted)
-    return candidate_rank(dataclasses.replace(v, plausible=may))
-
-
 def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray) -> float:
     """How far ``poses`` moved the parts' surfaces from ``anchors``: the area-weighted sum of
     each part's squared translation plus its rotation at its RMS radius squared (what SCD
@@ -139,16 +122,6 @@ def _spread(surfaces: list[PartSurface], poses: np.ndarray, anchors: np.ndarray)
     turn = P.rotation_angle(poses[:, 3:], anchors[:, 3:])
     r = np.array([radius(s) for s in surfaces])
     return float(np.sum(np.array([s.area for s in surfaces]) * (dt2 + (r * turn) ** 2)))
-
-
-def keep_refinement(before: Verdict, after: Verdict) -> bool:
-    """Whether refined poses judged ``after`` replace a prediction judged ``before``: when they
-    rank better (:func:`candidate_rank`) and are plausible or clear of interpenetration (a
-    depenetration: an assembly that cannot be made to stand can still be made possible).
-    What such a refinement moved for nothing, :func:`relax` puts back."""
-    if not candidate_rank(after) > candidate_rank(before):
-        return False
-    return bool(after.plausible) or not after.interpenetrating_pairs
 
 
 def part_moves(reaches: np.ndarray, poses: np.ndarray, anchors: np.ndarray) -> np.ndarray:
@@ -249,10 +222,17 @@ def refine_surfaces(
     refined = keep_refinement(before, after)
     if refined and cfg.relax_move > 0:
         current, after = relax(surfaces, current, prediction, after, judge, reaches, cfg)
-    current = current.copy()
-    current[:, 2] += lowered
     candidate = after
     if not refined:
+        current, after = prediction, before
+    if cfg.clear_move > 0 and after.plausible and after.interpenetrating_pairs:
+        cleared, after = clear(surfaces, current, prediction, after, judge, cfg)
+        if cleared is not current:
+            current, candidate, refined = cleared, after, True
+    if refined:
+        current = current.copy()
+        current[:, 2] += lowered
+    else:
         current, after = raw, before
     translation = np.linalg.norm(current[:, :3] - raw[:, :3], axis=1)
     rotation = np.degrees(P.rotation_angle(current[:, 3:], raw[:, 3:]))
