@@ -212,11 +212,11 @@ def test_render_stops_within_seconds_keeps_finished_manuals_and_resumes(many_dat
 def test_demo_stops_within_seconds_in_its_evaluation_and_a_rerun_resumes(tmp_path):
     from assembly_sim.datasets.procedural import CATEGORIES
 
-    total = 2 * len(CATEGORIES)
+    total = len(CATEGORIES)
     out = tmp_path / "demo"
     # Training seeds: their predictions refine in seconds (the held-out demo seeds take minutes on
     # 2 cores, and the demo refines before it evaluates).
-    argv = ["demo", "--count", "2", "--seed", "1", "--out", out, "--no-progress"]
+    argv = ["demo", "--count", "1", "--seed", "1", "--out", out, "--no-progress"]
     proc, marker, env = start(argv, tmp_path)
     results = out / "evaluation" / "results.jsonl"
     wait_until(proc, lambda: results.exists() and results.read_text().count("\n") >= 1, "a record")

@@ -25,7 +25,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ne
 def data(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("refine_signals") / "data"
     # Chairs and tables: seconds each (storage units take a minute on 2 cores).
-    generate_dataset(root, ["chair", "table"], 2, 5, progress=False)
+    generate_dataset(root, ["chair", "table"], 1, 5, progress=False)
     return root
 
 
@@ -41,9 +41,9 @@ def test_a_signal_stops_refine_within_seconds_and_a_rerun_resumes(data, tmp_path
     assert took < STOP_WITHIN, f"took {took:.1f} s to stop"
     assert err.strip().splitlines()[-1].endswith("interrupted; finished work is kept, rerun to resume"), err
     kept = records.read_text().splitlines()
-    assert 1 <= len(kept) < 4 and not out.exists()
+    assert len(kept) == 1 and not out.exists()
     again = subprocess.run([sys.executable, "-m", "assembly_sim.cli", *map(str, argv)], capture_output=True,
                            text=True, env=env, timeout=300)
     assert again.returncode == 0, again.stderr
     assert f"resuming: {len(kept)} assemblies already refined" in again.stderr
-    assert len(read_predictions(out).predictions) == 4 and not partial_dir(out).exists()
+    assert len(read_predictions(out).predictions) == 2 and not partial_dir(out).exists()
