@@ -320,7 +320,7 @@ def test_more_rounds_never_rank_worse():
 
 def test_refinement_is_deterministic():
     asm, poses = _noisy_procedural()[0]
-    first = refine_poses(asm, poses, asm.order)
+    first = _refined_fixed_set(RefineConfig().rounds)[0]  # refined in a test above, or now
     second = refine_poses(asm, poses.copy(), list(asm.order))
     assert np.array_equal(first.poses, second.poses)
     assert first.summary() | {"seconds": 0} == second.summary() | {"seconds": 0}

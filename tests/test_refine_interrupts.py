@@ -29,7 +29,9 @@ def data(tmp_path_factory) -> Path:
     return root
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+# Ctrl-C, to the whole process group (its worker too). SIGTERM takes the same path
+# (assembly_sim.interrupt), tested with both signals in test_interrupts.py.
+@pytest.mark.parametrize("signum", [signal.SIGINT])
 def test_a_signal_stops_refine_within_seconds_and_a_rerun_resumes(data, tmp_path, signum):
     out = tmp_path / "refined.json"
     argv = ["refine", data, "--predictions", "noisy:0.02", "--out", out, "--no-progress"]
