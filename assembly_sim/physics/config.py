@@ -92,6 +92,12 @@ class PhysicsConfig:
             raise ValueError(f"unknown physics modes {unknown}; choose from {list(MODES)}")
         object.__setattr__(self, "modes", tuple(self.modes))
 
+    def interpenetrates(self, depth: float, fraction: float) -> bool:
+        """Whether a pair reaching ``depth`` into each other, overlapping by ``fraction`` of the
+        smaller part's volume, interpenetrates (deeper than ``depth_threshold`` or overlapping
+        more than ``overlap_threshold``)."""
+        return depth > self.depth_threshold or fraction > self.overlap_threshold
+
     def to_json(self) -> dict[str, Any]:
         """Plain JSON types (the form recorded in ``run.json``)."""
         out = asdict(self)

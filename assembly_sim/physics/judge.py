@@ -181,7 +181,7 @@ class Judge:
             if g.depth <= 0.0 and g.overlap_fraction <= 0.0:
                 continue
             v.overlaps.append([i, j, g.depth, g.overlap_fraction])
-            if not (g.depth > cfg.depth_threshold or g.overlap_fraction > cfg.overlap_threshold):
+            if not cfg.interpenetrates(g.depth, g.overlap_fraction):
                 continue
             v.interpenetrating_pairs.append([i, j])
             if own_reference:

@@ -33,7 +33,7 @@ def _interpenetrating(judge: Judge, surfaces: list[PartSurface], poses: np.ndarr
     """Whether parts ``a`` and ``b`` interpenetrate at ``poses``, measured on the pair alone."""
     cfg = judge.config
     g = surface_query(surfaces, poses, [a, b], cfg.contact_distance, cfg.ground_distance).pairs.get((a, b))
-    return g is not None and (g.depth > cfg.depth_threshold or g.overlap_fraction > cfg.overlap_threshold)
+    return g is not None and cfg.interpenetrates(g.depth, g.overlap_fraction)
 
 
 def _directions(rot: np.ndarray) -> list[np.ndarray]:
