@@ -472,6 +472,10 @@ def test_process_pool_gives_the_serial_results(ds, tmp_path):
 # Long enough that a busy machine finishes the other assemblies in time (2 and 3 s did not,
 # with five jobs sharing two cores), short against the hang.
 HUNG_TIMEOUT = 8.0
+# A Ray task's clock starts when it is submitted, and the task after the stopped one waits for a
+# new worker process (the stop kills the old one): 1.6 s with both cores busy, but this test
+# failed once at 8 s under heavier load.
+RAY_HUNG_TIMEOUT = 20.0
 
 
 def hanging_judge(assembly, poses, config, reference=None):
@@ -531,9 +535,9 @@ def test_ray_local_gives_the_serial_results(ds, tmp_path):
 
         summary = pipeline.run_evaluation(
             ds, NoisySource(0.02), tmp_path / "hung", options, judge=hanging_local_judge, ray_address="local",
-            task_timeout=HUNG_TIMEOUT, progress=False, log=lambda m: None,
+            task_timeout=RAY_HUNG_TIMEOUT, progress=False, log=lambda m: None,
         )
-        assert summary["failed"] == {"stack2": timeout_message(HUNG_TIMEOUT)}
+        assert summary["failed"] == {"stack2": timeout_message(RAY_HUNG_TIMEOUT)}
         assert set(read_records(tmp_path / "hung")) == {"box_table", "stack3"}
     finally:
         ray.shutdown()
