@@ -4,10 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.ndimage import distance_transform_edt
 
 from assembly_sim import pose as P
 from assembly_sim.manual import render_manual
-from assembly_sim.manual.image_fit import ImageFitConfig, best_shift, fit_to_manual
+from assembly_sim.manual.image_fit import (
+    ImageFitConfig,
+    LineTarget,
+    _truncated_distances,
+    best_shift,
+    fit_to_manual,
+)
 from assembly_sim.metrics.assembly_metrics import assembly_metrics
 from tests.common import box_table, boxes_assembly
 
@@ -146,6 +153,34 @@ def test_best_shift_finds_a_known_shift_of_a_drawing():
     before, after, shift = best_shift(img, moved, ImageFitConfig())
     assert np.array_equal(shift, [4.0, -6.0])
     assert after == 0.0 < before
+
+
+def test_distances_computed_around_the_lines_are_the_whole_images():
+    """The truncated distance map is computed only around a mask's lines: it must equal the
+    whole image's, lines at the border and no lines at all included."""
+    cfg, pad = ImageFitConfig(), ImageFitConfig().window_px + ImageFitConfig().coarse_px
+    rng = np.random.default_rng(0)
+    masks = [np.zeros((48, 64), dtype=bool), rng.random((48, 64)) < 0.002]
+    for r, c in ((0, 0), (47, 63), (20, 30)):
+        m = np.zeros((48, 64), dtype=bool)
+        m[max(r - 3, 0):r + 3, max(c - 10, 0):c + 2] = True
+        masks.append(m)
+    for mask in masks:
+        whole = np.pad(np.minimum(distance_transform_edt(~mask), cfg.truncate_px), pad,
+                       constant_values=cfg.truncate_px).ravel()
+        assert np.array_equal(_truncated_distances(mask, cfg), whole)
+
+
+def test_a_line_target_matches_as_its_mask():
+    cfg = ImageFitConfig()
+    img = np.zeros((64, 64), dtype=bool)
+    img[20:40, 20] = img[20:40, 39] = img[20, 20:40] = True
+    target = LineTarget(np.roll(img, 3, axis=0), cfg)
+    for drawn in (img, np.roll(img, -5, axis=1), img[::-1]):
+        got, want = best_shift(drawn, target, cfg), best_shift(drawn, target.mask, cfg)
+        assert got[:2] == want[:2] and np.array_equal(got[2], want[2])
+    with pytest.raises(ValueError, match="other settings"):
+        best_shift(img, target, ImageFitConfig(window_px=8))
 
 
 def test_bad_input_is_rejected(table):

@@ -121,29 +121,61 @@ class ImageFit:
         return np.any(self.shifts_px != 0, axis=1) | self.turned | self.tilted
 
 
-def best_shift(predicted: np.ndarray, manual: np.ndarray,
+def _truncated_distances(mask: np.ndarray, config: ImageFitConfig) -> np.ndarray:
+    """The distance of every pixel to ``mask``'s lines, truncated, padded with the truncation (a
+    pixel shifted off the image costs it) and raveled."""
+    pad = config.window_px + config.coarse_px  # no shift tried reaches farther
+    truncate = config.truncate_px
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    out = np.full((mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad), truncate)
+    if len(rows) == 0:
+        out[pad:-pad, pad:-pad] = np.minimum(distance_transform_edt(~mask), truncate)
+        return out.ravel()
+    # Farther than the truncation from every line pixel, a pixel costs the truncation: the
+    # distances are needed only in the lines' bounding box grown by it (the same values).
+    grow = int(np.ceil(truncate)) + 1
+    r0, r1 = max(rows[0] - grow, 0), min(rows[-1] + grow + 1, mask.shape[0])
+    c0, c1 = max(cols[0] - grow, 0), min(cols[-1] + grow + 1, mask.shape[1])
+    out[pad + r0:pad + r1, pad + c0:pad + c1] = np.minimum(
+        distance_transform_edt(~mask[r0:r1, c0:c1]), truncate)
+    return out.ravel()
+
+
+class LineTarget:
+    """A line mask ``(H, W)`` that many drawings are matched against (:func:`best_shift`), with
+    what each match reads of it computed once: its truncated distance map and its line pixels."""
+
+    def __init__(self, mask: np.ndarray, config: ImageFitConfig):
+        self.mask, self.config = mask, config
+        self.distances = _truncated_distances(mask, config)
+        pad = config.window_px + config.coarse_px
+        pixels = np.argwhere(mask) + pad  # (M, 2) rows, columns in the padded image
+        self.flat_pixels = pixels[:, 0] * (mask.shape[1] + 2 * pad) + pixels[:, 1]
+
+
+def best_shift(predicted: np.ndarray, manual: np.ndarray | LineTarget,
                config: ImageFitConfig) -> tuple[float, float, np.ndarray]:
     """How well the line mask ``predicted`` ``(H, W)`` matches ``manual`` ``(H, W)``, unmoved and
     at its best shift: ``(cost at zero shift, best cost, best shift (du, dv))``.
 
     The cost of a shift is the mean truncated distance from the shifted predicted line pixels to
     the manual's lines plus that from the manual's line pixels to the shifted predicted lines.
+    ``manual`` may come as a :class:`LineTarget` (made with the same ``config``) when it is matched
+    against many drawings.
     """
-    truncate = config.truncate_px
-    pad = config.window_px + config.coarse_px  # no shift tried reaches farther
-    # Truncated distance maps, padded with the truncation: a pixel shifted off the image costs it.
-    to_manual, to_predicted = (
-        np.pad(np.minimum(distance_transform_edt(~mask), truncate), pad, constant_values=truncate).ravel()
-        for mask in (manual, predicted))
-    width = manual.shape[1] + 2 * pad
+    target = manual if isinstance(manual, LineTarget) else LineTarget(manual, config)
+    if target.config != config:
+        raise ValueError("the LineTarget was made with other settings")
+    pad = config.window_px + config.coarse_px
+    to_manual, to_predicted = target.distances, _truncated_distances(predicted, config)
+    width = target.mask.shape[1] + 2 * pad
     ours = np.argwhere(predicted) + pad  # (M, 2) rows, columns
-    theirs = np.argwhere(manual) + pad
 
     def costs(shifts: np.ndarray) -> np.ndarray:
         """``(K,)`` costs of integer shifts ``(K, 2)`` (du, dv)."""
         offset = (shifts[:, 1] * width + shifts[:, 0]).astype(np.int64)[:, None]
         forward = to_manual[(ours[:, 0] * width + ours[:, 1])[None] + offset].mean(axis=1)
-        backward = to_predicted[(theirs[:, 0] * width + theirs[:, 1])[None] - offset].mean(axis=1)
+        backward = to_predicted[target.flat_pixels[None] - offset].mean(axis=1)
         return forward + backward
 
     def grid(centre: np.ndarray, reach: int, step: int) -> np.ndarray:
@@ -210,7 +242,7 @@ def _tilts(pose: np.ndarray, centre: np.ndarray, degrees: tuple[float, ...]) -> 
 
 def _better_pose(trials: Iterable[np.ndarray], match: tuple, base: Compositor, assembly: Assembly,
                  i: int, drawn: np.ndarray, fine: Camera, style: LineStyle, shown: np.ndarray,
-                 manual_new: np.ndarray, config: ImageFitConfig) -> tuple | None:
+                 manual_new: LineTarget, config: ImageFitConfig) -> tuple | None:
     """The trial pose of part ``i`` whose new ink matches ``manual_new`` best, when clearly better
     than ``match`` (:func:`best_shift`'s) and good: ``(its match, the pose, the compositor with
     the part drawn there, its line pixels)``, or None. ``base``: the view before part ``i``;
@@ -291,7 +323,8 @@ def fit_to_manual(
         new = previous & ~shown
         if new.sum() < MIN_INK or manual_new.sum() < MIN_INK:
             continue
-        match = best_shift(new, manual_new, cfg)
+        target = LineTarget(manual_new, cfg)  # read once for every trial of part i
+        match = best_shift(new, target, cfg)
         before[i] = match[0]
         # A part matching poorly: its square turns, then, if still poor, tilts of where they left it.
         for changed in (turned, tilted):
@@ -300,7 +333,7 @@ def fit_to_manual(
             trials = (square_turns(poses[i]) if changed is turned else
                       _tilts(poses[i], assembly.world_vertices(i, poses).mean(axis=0), cfg.tilt_deg))
             better = _better_pose(trials, match, base, assembly, i, drawn, fine, style, shown,
-                                  manual_new, cfg)
+                                  target, cfg)
             if better is not None:
                 match, pose, comp, previous = better
                 poses[i], drawn[i], changed[i] = pose, pose, True

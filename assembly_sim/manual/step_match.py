@@ -28,6 +28,7 @@ from assembly_sim.manual.image_fit import (
     DEFAULT_IMAGE_FIT,
     MIN_INK,
     ImageFitConfig,
+    LineTarget,
     best_shift,
     line_pixels,
     manual_style,
@@ -80,7 +81,7 @@ class StepMatcher:
     def __init__(self, assembly: Assembly, manual: Manual, config: StepMatchConfig = DEFAULT_STEP_MATCH):
         self.assembly, self.manual, self.config = assembly, manual, config
         self._style = manual_style(manual)
-        self._ink = new_ink(manual)
+        self._ink = [LineTarget(ink, config.shift) for ink in new_ink(manual)]  # read once per step
 
     def cost(self, i: int, pose: np.ndarray, k: int) -> float:
         """Part ``i`` drawn alone at ``pose`` ``(7,)`` from step ``k``'s camera against the step's
@@ -90,7 +91,7 @@ class StepMatcher:
         part = self.assembly.parts[i]
         comp.add(part_layer(P.apply_pose(pose, part.vertices), part.faces, fine, self._style), i)
         lines, ink = line_pixels(comp, self._style), self._ink[k]
-        if lines.sum() < MIN_INK or ink.sum() < MIN_INK:
+        if lines.sum() < MIN_INK or ink.mask.sum() < MIN_INK:
             return 2.0 * self.config.shift.truncate_px
         return min(best_shift(lines, ink, self.config.shift)[:2])
 
