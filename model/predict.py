@@ -77,10 +77,15 @@ def predicted_steps(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch
     ``penalty``: per manual, None or ``(N_b, S_b)`` taken off the order model's similarities
     before its matching (:mod:`model.drawn_order`).
     """
+    return _steps(cfg, models, batch, encoder_points(batch.points, cfg), batch.float_images(), penalty)
+
+
+def _steps(cfg: RunConfig, models: dict[Stage, nn.Module], batch: Batch, points: torch.Tensor,
+           images: torch.Tensor, penalty: list[np.ndarray | None] | None) -> list[np.ndarray]:
+    """:func:`predicted_steps` from the batch's points and images as the networks take them."""
     order_model: OrderModel = models[Stage.ORDER]
-    return predict_steps(order_model, encoder_points(batch.points, cfg), batch.part_mask, batch.group_ids,
-                         batch.float_images(), batch.step_mask, cfg.model.sinkhorn_iters, batch.extents,
-                         penalty)
+    return predict_steps(order_model, points, batch.part_mask, batch.group_ids, images, batch.step_mask,
+                         cfg.model.sinkhorn_iters, batch.extents, penalty)
 
 
 @torch.no_grad()
@@ -95,17 +100,17 @@ def infer_batch(
 
     ``penalty``: as for :func:`predicted_steps` (``order="predicted"``).
     """
+    points, images = encoder_points(batch.points, cfg), batch.float_images()
     steps_list = None
     input_steps = batch.gt_steps
     if order == "predicted":
-        steps_list = predicted_steps(cfg, models, batch, penalty)
+        steps_list = _steps(cfg, models, batch, points, images, penalty)
         input_steps = torch.full_like(batch.gt_steps, -1)
         for b, s in enumerate(steps_list):
             input_steps[b, : len(s)] = torch.as_tensor(s, device=input_steps.device)
     elif order == "gt":
         steps_list = [batch.gt_steps[b, :n].cpu().numpy() for b, n in enumerate(batch.n_parts)]
-    poses = models[Stage.POSE](encoder_points(batch.points, cfg), batch.part_mask, batch.float_images(),
-                               batch.step_mask, input_steps, batch.instance)
+    poses = models[Stage.POSE](points, batch.part_mask, images, batch.step_mask, input_steps, batch.instance)
     return steps_list, poses
 
 

@@ -24,30 +24,20 @@ import numpy as np
 from tqdm import tqdm
 
 from assembly_sim import pose as P
-from assembly_sim.assembly import Assembly
-from assembly_sim.camera import Camera
 from assembly_sim.datasets.opener import load_dataset
 from assembly_sim.manual import Manual
 from assembly_sim.manual.image_fit import (
     DEFAULT_IMAGE_FIT,
     MIN_INK,
     best_shift,
+    draw_parts,
     line_pixels,
     manual_style,
     new_ink,
 )
-from assembly_sim.manual.lines import Compositor, LineStyle, part_layers, supersampled
+from assembly_sim.manual.lines import Compositor, supersampled
 from assembly_sim.metrics import PA_THRESHOLD, assembly_metrics, match_points
 from assembly_sim.predictions_file import read_predictions
-
-
-def draw(comp: Compositor, asm: Assembly, parts: list[int], poses: np.ndarray, fine: Camera,
-         style: LineStyle) -> None:
-    """Composite ``parts`` at ``poses`` ``(N, 7)`` into ``comp``, in that order."""
-    layers = part_layers([asm.world_vertices(i, poses) for i in parts], [asm.parts[i].faces for i in parts],
-                         fine, style)
-    for i, layer in zip(parts, layers, strict=True):
-        comp.add(layer, i)
 
 
 def main() -> None:
@@ -74,7 +64,7 @@ def main() -> None:
             camera = manual.cameras[k]
             fine = supersampled(camera, int(style.supersample))
             base = Compositor(fine.height, fine.width)
-            draw(base, asm, list(pred.order[:k]), pred.poses, fine, style)
+            draw_parts(base, asm, list(pred.order[:k]), pred.poses, fine, style)
             shown = line_pixels(base, style)
             centre = asm.world_vertices(i, pred.poses).mean(axis=0)
             ray = (centre - camera.eye) / np.linalg.norm(centre - camera.eye)
@@ -85,7 +75,7 @@ def main() -> None:
                 trial = pred.poses.copy()
                 trial[i, :3] += t * ray
                 comp = base.copy()
-                draw(comp, asm, [i], trial, fine, style)
+                draw_parts(comp, asm, [i], trial, fine, style)
                 drawn = line_pixels(comp, style) & ~shown
                 costs.append(best_shift(drawn, ink[k], DEFAULT_IMAGE_FIT)[0]
                              if drawn.sum() >= MIN_INK and ink[k].sum() >= MIN_INK else np.inf)

@@ -121,10 +121,15 @@ class ImageFit:
         return np.any(self.shifts_px != 0, axis=1) | self.turned | self.tilted
 
 
+def _padding(config: ImageFitConfig) -> int:
+    """How far the shifts tried reach at most: the margin the distance maps are padded with."""
+    return config.window_px + config.coarse_px
+
+
 def _truncated_distances(mask: np.ndarray, config: ImageFitConfig) -> np.ndarray:
     """The distance of every pixel to ``mask``'s lines, truncated, padded with the truncation (a
     pixel shifted off the image costs it) and raveled."""
-    pad = config.window_px + config.coarse_px  # no shift tried reaches farther
+    pad = _padding(config)
     truncate = config.truncate_px
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     out = np.full((mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad), truncate)
@@ -148,9 +153,10 @@ class LineTarget:
     def __init__(self, mask: np.ndarray, config: ImageFitConfig):
         self.mask, self.config = mask, config
         self.distances = _truncated_distances(mask, config)
-        pad = config.window_px + config.coarse_px
+        pad = _padding(config)
+        self.width = mask.shape[1] + 2 * pad  # of the padded image
         pixels = np.argwhere(mask) + pad  # (M, 2) rows, columns in the padded image
-        self.flat_pixels = pixels[:, 0] * (mask.shape[1] + 2 * pad) + pixels[:, 1]
+        self.flat_pixels = pixels[:, 0] * self.width + pixels[:, 1]
 
 
 def best_shift(predicted: np.ndarray, manual: np.ndarray | LineTarget,
@@ -166,10 +172,9 @@ def best_shift(predicted: np.ndarray, manual: np.ndarray | LineTarget,
     target = manual if isinstance(manual, LineTarget) else LineTarget(manual, config)
     if target.config != config:
         raise ValueError("the LineTarget was made with other settings")
-    pad = config.window_px + config.coarse_px
     to_manual, to_predicted = target.distances, _truncated_distances(predicted, config)
-    width = target.mask.shape[1] + 2 * pad
-    ours = np.argwhere(predicted) + pad  # (M, 2) rows, columns
+    width = target.width
+    ours = np.argwhere(predicted) + _padding(config)  # (M, 2) rows, columns
 
     def costs(shifts: np.ndarray) -> np.ndarray:
         """``(K,)`` costs of integer shifts ``(K, 2)`` (du, dv)."""
@@ -211,7 +216,7 @@ def line_pixels(comp: Compositor, style: LineStyle) -> np.ndarray:
     return downsample_lines(comp.line_mask(style), int(style.supersample)) < INK
 
 
-def _add(comp: Compositor, assembly: Assembly, parts: list[int], poses: np.ndarray, fine: Camera,
+def draw_parts(comp: Compositor, assembly: Assembly, parts: list[int], poses: np.ndarray, fine: Camera,
          style: LineStyle) -> None:
     """Composite ``parts`` of ``assembly`` at ``poses`` ``(N, 7)`` into ``comp``, in that order."""
     if parts:
@@ -252,7 +257,7 @@ def _better_pose(trials: Iterable[np.ndarray], match: tuple, base: Compositor, a
     for pose in trials:
         comp, trial = base.copy(), drawn.copy()
         trial[i] = pose
-        _add(comp, assembly, [i], trial, fine, style)
+        draw_parts(comp, assembly, [i], trial, fine, style)
         lines = line_pixels(comp, style)
         trial_new = lines & ~shown
         if trial_new.sum() < MIN_INK:
@@ -309,16 +314,16 @@ def fit_to_manual(
         # A multi-view manual's view comes back: the steps drawn in other views since, in order.
         earlier = sorted((int(i) for i in np.flatnonzero((part_steps >= done) & (part_steps < k))),
                          key=lambda i: (part_steps[i], i))
-        _add(comp, assembly, earlier, drawn, fine, style)
+        draw_parts(comp, assembly, earlier, drawn, fine, style)
         manual_new = ink[k]
         shown = previous  # the previous step's image
         if len(parts) != 1:
-            _add(comp, assembly, parts, drawn, fine, style)
+            draw_parts(comp, assembly, parts, drawn, fine, style)
             views[view], previous = (comp, k + 1), line_pixels(comp, style)
             continue
         i = parts[0]
         base = comp.copy()  # this view before part i, for its turned and tilted trials
-        _add(comp, assembly, [i], drawn, fine, style)
+        draw_parts(comp, assembly, [i], drawn, fine, style)
         views[view], previous = (comp, k + 1), line_pixels(comp, style)
         new = previous & ~shown
         if new.sum() < MIN_INK or manual_new.sum() < MIN_INK:

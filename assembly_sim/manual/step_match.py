@@ -91,7 +91,7 @@ class StepMatcher:
         part = self.assembly.parts[i]
         comp.add(part_layer(P.apply_pose(pose, part.vertices), part.faces, fine, self._style), i)
         lines, ink = line_pixels(comp, self._style), self._ink[k]
-        if lines.sum() < MIN_INK or ink.mask.sum() < MIN_INK:
+        if lines.sum() < MIN_INK or len(ink.flat_pixels) < MIN_INK:
             return 2.0 * self.config.shift.truncate_px
         return min(best_shift(lines, ink, self.config.shift)[:2])
 
